@@ -36,8 +36,6 @@ in original units.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -45,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from rgp_zoo.bench.errors import ResultsFormatError
+from rgp_zoo.io import atomic_write_bytes, atomic_write_with
 
 __all__ = [
     "FORMAT_VERSION",
@@ -56,51 +55,6 @@ __all__ = [
 
 FORMAT_VERSION = 1
 STATUSES = ("ok", "failed", "diverged", "skipped", "missing")
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file + fsync + os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def _atomic_with(path: Path, writer) -> None:  # noqa: ANN001 - writer(tmp_path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        writer(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
 
 
 def task_file_stem(preset: str, dataset: str, seed_index: int) -> str:
@@ -151,7 +105,7 @@ def write_samples_netcdf(
         ds_pp.to_netcdf(tmp, group="posterior_predictive", mode="w", engine="h5netcdf")
         ds_obs.to_netcdf(tmp, group="observed_data", mode="a", engine="h5netcdf")
 
-    _atomic_with(Path(path), writer)
+    atomic_write_with(Path(path), writer)
 
 
 class ResultStore:
@@ -470,7 +424,7 @@ def assemble(
 
 def write_results(ds, path: Path) -> None:  # noqa: ANN001 - xarray.Dataset
     """Write ``results.nc`` atomically."""
-    _atomic_with(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+    atomic_write_with(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
 
 
 def read_results(root: str | Path):

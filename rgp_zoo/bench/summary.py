@@ -153,9 +153,9 @@ def write_summary(ds, path: Path) -> None:  # noqa: ANN001 - xarray.Dataset
     Classic netCDF (SciPy's writer): for files this small the HDF5 container of
     netCDF-4 costs more than the data (≈ 36 kB against 8 kB for a toy task).
     """
-    from rgp_zoo.bench.store import _atomic_with
+    from rgp_zoo.io import atomic_write_with
 
-    _atomic_with(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="scipy"))
+    atomic_write_with(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="scipy"))
 
 
 def read_summary(path: Path):  # noqa: ANN201 - xarray.Dataset

@@ -10,8 +10,6 @@ read with ``allow_pickle=False``.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from rgp_zoo import __version__
+from rgp_zoo.io import atomic_write_with
 from rgp_zoo.models.base import FittedModel, config_from_dict, config_to_dict
 
 __all__ = ["FORMAT_VERSION", "CheckpointError", "load_checkpoint", "save_checkpoint"]
@@ -53,17 +52,11 @@ def save_checkpoint(path: str | Path, fitted: FittedModel) -> Path:
     }
     arrays.update({f"param:{k}": np.asarray(v) for k, v in fitted.params.items()})
     arrays.update({f"extra:{k}": np.asarray(v) for k, v in fitted.extras.items()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write_with(path, write)
     return path
 
 

@@ -24,36 +24,66 @@ StepFn = Callable[[jax.Array, jax.Array, jax.Array], jax.Array]
 
 
 def check_seed_window(
-    sequence: Sequence, seed_length: int, horizon: int | None, min_seed: int
+    sequence: Sequence,
+    seed_length: int,
+    horizon: int | None,
+    min_seed: int,
+    *,
+    num_paths: int = 1,
+    uses_control: bool | None = None,
 ) -> int:
-    """Validate the seed window and return the horizon.
+    """Validate a forecast request and return the horizon ``H``.
+
+    Args:
+        sequence: the test sequence.
+        seed_length: true frames given to the model.
+        horizon: simulated steps, or ``None`` for ``T − seed_length``.
+        min_seed: frames of history the model needs (its lags).
+        num_paths: S, the requested sample paths (≥ 1).
+        uses_control: whether the sequence's controls drive the simulation
+            (default: whether it has any); then the horizon must end within them.
 
     Raises:
-        WindowError: seed longer than the sequence, shorter than the model's lags,
-            or a horizon running past the controls of the sequence.
+        WindowError: seed not an integer, shorter than the model's history, longer
+            than the sequence, nothing left to forecast, a bad horizon, or a
+            horizon running past the controls.
+        ValueError: ``num_paths < 1``.
     """
+    if isinstance(seed_length, bool) or int(seed_length) != seed_length:
+        raise WindowError(f"seed_length must be an integer, got {seed_length!r}")
+    if int(num_paths) < 1:
+        raise ValueError(f"num_paths must be >= 1, got {num_paths}")
+    name, t = sequence.name, sequence.T
+    if seed_length > t:
+        raise WindowError(
+            f"seed window of {seed_length} frames is longer than sequence {name!r} "
+            f"(T={t})"
+        )
     if seed_length < min_seed:
         raise WindowError(
             f"seed window of {seed_length} frames is shorter than the model's history "
-            f"of {min_seed} frames (sequence {sequence.name!r})"
+            f"of {min_seed} frames: it needs at least {min_seed} true frames (its "
+            f"lags) to start simulating (sequence {name!r})"
         )
-    if seed_length > sequence.T:
+    if horizon is None:
+        horizon = t - seed_length
+        if horizon < 1:
+            raise WindowError(
+                f"seed window of {seed_length} frames covers all of sequence "
+                f"{name!r} (T={t}); no step is left to forecast — pass horizon= or "
+                "a shorter seed"
+            )
+    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
+        raise WindowError(f"horizon must be an integer >= 1, got {horizon!r}")
+    horizon = int(horizon)
+    if uses_control is None:
+        uses_control = sequence.has_control
+    if uses_control and seed_length + horizon > t:
         raise WindowError(
-            f"seed window of {seed_length} frames is longer than sequence "
-            f"{sequence.name!r} (T={sequence.T})"
+            f"seed {seed_length} + horizon {horizon} = {seed_length + horizon} steps "
+            f"exceed sequence {name!r} (T={t}), whose controls drive the simulation"
         )
-    h = sequence.T - seed_length if horizon is None else int(horizon)
-    if h < 1:
-        raise WindowError(
-            f"nothing to forecast: horizon {h} for sequence {sequence.name!r} "
-            f"(T={sequence.T}, seed {seed_length})"
-        )
-    if sequence.has_control and seed_length + h > sequence.T:
-        raise WindowError(
-            f"horizon {h} runs past the controls of sequence {sequence.name!r}: seed "
-            f"{seed_length} + horizon needs {seed_length + h} steps, T={sequence.T}"
-        )
-    return h
+    return horizon
 
 
 def control_windows(

@@ -73,6 +73,7 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_dataset
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
+from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
     Architecture,
     ConfigError,
@@ -114,58 +115,6 @@ def _check_positive(name: str, value: Any) -> None:
         raise ConfigError(f"{name} must be a positive number, got {value!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def _forecast_window(
-    sequence: Sequence,
-    seed_length: int,
-    horizon: int | None,
-    num_paths: int,
-    *,
-    min_seed: int,
-    uses_control: bool,
-) -> int:
-    """Validate a forecast request; return the horizon ``H``.
-
-    Raises:
-        WindowError: seed window shorter than the model needs, longer than the
-            sequence, no step left to forecast, or controls that end before the
-            horizon.
-        ValueError: ``num_paths < 1``.
-    """
-    if isinstance(seed_length, bool) or int(seed_length) != seed_length:
-        raise WindowError(f"seed_length must be an integer, got {seed_length!r}")
-    if int(num_paths) < 1:
-        raise ValueError(f"num_paths must be >= 1, got {num_paths}")
-    t = sequence.T
-    if seed_length > t:
-        raise WindowError(
-            f"seed window of {seed_length} frames is longer than sequence "
-            f"{sequence.name!r} (T={t})"
-        )
-    if seed_length < min_seed:
-        raise WindowError(
-            f"seed window of {seed_length} frames is too short: the model needs at "
-            f"least {min_seed} true frames (its lags) to start simulating"
-        )
-    if horizon is None:
-        horizon = t - seed_length
-        if horizon < 1:
-            raise WindowError(
-                f"seed window of {seed_length} frames covers all of sequence "
-                f"{sequence.name!r} (T={t}); no step is left to forecast — pass "
-                "horizon= or a shorter seed"
-            )
-    if isinstance(horizon, bool) or int(horizon) != horizon or horizon < 1:
-        raise WindowError(f"horizon must be an integer >= 1, got {horizon!r}")
-    horizon = int(horizon)
-    if uses_control and seed_length + horizon > t:
-        raise WindowError(
-            f"seed {seed_length} + horizon {horizon} = {seed_length + horizon} steps "
-            f"exceed sequence {sequence.name!r} (T={t}), whose controls drive the "
-            "simulation"
-        )
-    return horizon
 
 
 def _check_output_dim(name: str, sequence: Sequence, d_y: int) -> None:
@@ -252,8 +201,9 @@ class ZeroVelocity(Architecture):
         horizon may run past the end of the sequence.
         """
         _check_output_dim(self.name, sequence, int(fitted.extras["d_y"]))
-        h = _forecast_window(
-            sequence, seed_length, horizon, num_paths, min_seed=1, uses_control=False
+        h = check_seed_window(
+            sequence, seed_length, horizon, min_seed=1, num_paths=num_paths,
+            uses_control=False,
         )
         last = sequence.y[seed_length - 1]
         forecast = np.broadcast_to(last, (1, h, sequence.D_y))
@@ -512,9 +462,9 @@ class LinearAR(Architecture):
         d_y, d_u = int(fitted.extras["d_y"]), int(fitted.extras["d_u"])
         _check_output_dim(self.name, sequence, d_y)
         u = _control_or_error(self.name, sequence, d_u)
-        h = _forecast_window(
-            sequence, seed_length, horizon, num_paths,
-            min_seed=max(first_target_index(lag_y, lag_u), 1),
+        h = check_seed_window(
+            sequence, seed_length, horizon,
+            min_seed=max(first_target_index(lag_y, lag_u), 1), num_paths=num_paths,
             uses_control=lag_u > 0,
         )
         t_index = np.arange(seed_length, seed_length + h)
@@ -906,8 +856,8 @@ class GRUBaseline(Architecture):
         d_y, d_u = int(fitted.extras["d_y"]), int(fitted.extras["d_u"])
         _check_output_dim(self.name, sequence, d_y)
         u = _control_or_error(self.name, sequence, d_u)
-        h = _forecast_window(
-            sequence, seed_length, horizon, num_paths, min_seed=1,
+        h = check_seed_window(
+            sequence, seed_length, horizon, min_seed=1, num_paths=num_paths,
             uses_control=d_u > 0,
         )
         net = _gru_net(cfg.hidden_size, d_y, float(cfg.min_std), cfg.residual)

@@ -17,9 +17,9 @@ noise-free values and the rest are free.
 Inference as PR-SSM: ``q(x_0, u, x_{1:T}) = q(x_0 | y_{0:W}, u_{0:W})\, q(u)\,
 p(x_{1:T} | x_0, u)``. The initial state comes from an amortised window encoder
 (:mod:`rgp_zoo.models.recognition`) over the first ``W`` frames of the
-subsequence, its mean a correction to ``C⁺ y_0 = [y_0, 0]``; the trajectory is drawn from the model's *own* transition given the
-inducing outputs — no mean-field factorisation over states — so its log-ratio
-cancels and
+subsequence, its mean a correction to ``C⁺ y_0 = [y_0, 0]``; the trajectory is
+drawn from the model's *own* transition given the inducing outputs — no
+mean-field factorisation over states — so its log-ratio cancels and
 
 .. math::
 

@@ -43,6 +43,23 @@ The observation kinds read from ``t`` onwards because the exact posterior of a
 (Krishnan et al. 2017, "Structured inference networks"); ``control`` sees no
 observations after the initial window.
 
+Measured (``benchmarks/recognition_choice.py``,
+latent RGP, 800 Adam steps, 2 seeds; final ELBO per observation / free-simulation
+MSE, seed excluded):
+
+====================  ===============  ===============  ===============
+problem               control          window           gru
+====================  ===============  ===============  ===============
+sine, Fig. 4.2a       3.246 / 0.0001   3.225 / 0.0001   3.264 / 0.0001
+sine, Fig. 4.2b       0.207 / 0.0019   0.744 / 0.0061   0.822 / 0.0204
+toy_control, 4.2a     1.662 / 0.391    1.622 / 0.362    1.681 / 0.057
+====================  ===============  ===============  ===============
+
+``gru`` has the best ELBO everywhere and is the only kind that learns the
+controlled system; ``control`` forecasts the 4.2b sine best despite a much looser
+bound. The default is still ``window``: switching it changes every latent preset's
+config hash, so it lands together with a re-run of the committed results.
+
 Cost per step of the scan: one MLP pass, ``O(B · Σ_k n_k n_{k+1})`` for layer
 widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
 """
@@ -111,7 +128,7 @@ class RecognitionConfig:
 
     Attributes:
         kind: observation features, ``"control"`` (thesis), ``"window"`` or
-            ``"gru"`` (see the module docstring).
+            ``"gru"`` (see the module docstring for the measured comparison).
         hidden: MLP hidden widths (thesis: ``(200, 200)``), each > 0; ``()`` is
             a linear map.
         window: W, frames read by kind ``"window"`` (> 0).
