@@ -12,6 +12,16 @@ layers ``l = 1 … H`` of dimension ``D_h`` and lags ``L_h, L_y, L_u``:
         \ \text{(Fig. 4.2a, ``observation_history=True``)}\quad\text{or}\quad
         y_t = g\big(\bar h^{(H)}_t\big) + \varepsilon^{y}_t \ \text{(Fig. 4.2b)},
 
+and with ``control_to_emission=True`` (the fix the thesis proposes in §4.4 for a
+control that is too weak when it enters the latent layer only) g also reads the
+control window:
+
+.. math::
+
+    y_t = g\big([\bar h^{(H)}_t, \bar y_{t-1}, \bar u_t]\big) + \varepsilon^{y}_t
+        \quad\text{or}\quad
+        y_t = g\big([\bar h^{(H)}_t, \bar u_t]\big) + \varepsilon^{y}_t,
+
 ``ε ~ N(0, diag σ²)``, ``h̄_t = [h_t, …, h_{t−L_h+1}]``, ``ȳ_{t−1} = [y_{t−1}, …,
 y_{t−L_y}]``, ``ū_t = [u_t, …, u_{t−L_u+1}]``; every ``f^{(l)}`` and ``g`` is a
 multi-output sparse GP of the shared core (:mod:`rgp_zoo.gp.layer`).
@@ -79,7 +89,8 @@ Monte Carlo term of Appendix A. ``Trace_ELBO`` gives the same estimator with a
 Monte Carlo KL of ``u``.
 
 Other sites: ``noise_h`` ``(D_h,)`` per layer, ``noise_y`` ``(D_y,)``, the GP
-layers' ``f/…`` and ``g/…`` sites, and the recognition modules
+layers' ``f/…`` and ``g/…`` sites (g's inputs are ``L_h·D_h + L_y·D_y`` wide, plus
+``L_u·D_u`` with ``control_to_emission``), and the recognition modules
 ``encoder$params``, ``recognition$params`` and ``recognition_skip``
 ``(D_h, D_y)`` (per layer) and, for kind ``gru``, ``obs_encoder$params``.
 
@@ -152,6 +163,9 @@ class Config:
         lag_y: L_y output lags read by g when ``observation_history`` (≥ 1 then).
         lag_u: L_u control lags (0: no control input).
         observation_history: Fig. 4.2a (g reads ``ȳ_{t−1}``) if True, else 4.2b.
+        control_to_emission: g also reads the control window ``ū_t`` (its input
+            becomes ``[h̄_t, ȳ_{t−1}, ū_t]``, or ``[h̄_t, ū_t]`` for Fig. 4.2b);
+            needs ``lag_u >= 1``.
         subsequence_length: T_sub steps per training subsequence (≥ 1), or
             ``None`` for whole sequences.
         subsequence_stride: steps between the starts of consecutive
@@ -176,6 +190,7 @@ class Config:
     lag_y: int = 20
     lag_u: int = 0
     observation_history: bool = True
+    control_to_emission: bool = False
     subsequence_length: int | None = 50
     subsequence_stride: int | None = None
     transition: SparseGPConfig = field(default_factory=SparseGPConfig)
@@ -210,6 +225,11 @@ class Config:
                 "observation_history=True (Fig. 4.2a) needs lag_y >= 1, got "
                 f"{self.lag_y}; set observation_history=False for y_t = g(h̄_t)"
             )
+        if self.control_to_emission and int(self.lag_u) < 1:
+            raise ConfigError(
+                "control_to_emission=True feeds the control window ū_t to the "
+                f"emission g, so it needs lag_u >= 1, got lag_u={self.lag_u}"
+            )
         if self.subsequence_length is not None and int(self.subsequence_length) < 1:
             raise ConfigError(
                 "subsequence_length must be >= 1 or None, got "
@@ -236,6 +256,11 @@ class Config:
     def y_lags(self) -> int:
         """Output lags g actually reads (0 for Fig. 4.2b)."""
         return int(self.lag_y) if self.observation_history else 0
+
+    @property
+    def emission_u_lags(self) -> int:
+        """Control lags g reads (``lag_u`` with ``control_to_emission``, else 0)."""
+        return int(self.lag_u) if self.control_to_emission else 0
 
     @property
     def init_window(self) -> int:
@@ -365,9 +390,10 @@ class LatentRGP(SVIArchitecture):
     def check_data(self, data: SequenceBatch, config: Config) -> None:
         """Controls are required iff ``lag_u > 0``."""
         if config.lag_u > 0 and not data.has_control:
+            where = " (control_to_emission=True)" if config.control_to_emission else ""
             raise IncompatibleDataError(
-                f"latent_rgp with lag_u={config.lag_u} needs a control input, but the "
-                f"sequences {list(data.names)[:3]} have none"
+                f"latent_rgp with lag_u={config.lag_u}{where} needs a control input, "
+                f"but the sequences {list(data.names)[:3]} have none"
             )
 
     def training_data(
@@ -445,7 +471,10 @@ class LatentRGP(SVIArchitecture):
             X = np.concatenate([rng.standard_normal((n, L * D)), exo], -1)
             out.update(layer_init_params(prefix, X, D, config.transition, seed + layer))
             exo = rng.standard_normal((n, L * D))
-        Xg = np.concatenate([exo, window(y, config.y_lags, 1)], -1)
+        Xg = np.concatenate(
+            [exo, window(y, config.y_lags, 1), window(u, config.emission_u_lags, 0)],
+            -1,
+        )
         out.update(layer_init_params("g", Xg, y.shape[-1], config.emission, seed + 99))
         skip = _pca_skip(y[:, C:][mask > 0], D)
         for layer in range(config.num_layers):
@@ -496,7 +525,14 @@ class LatentRGP(SVIArchitecture):
                     numpyro.factor("ell_h", jnp.sum(ell_h * m))
             exo = lag_windows(h, L, L, T)  # h̄_t: input of the next layer / of g
         P = y.shape[-1]
-        Xg = jnp.concatenate([exo, lag_windows(y, config.y_lags, C - 1, T)], -1)
+        Xg = jnp.concatenate(
+            [
+                exo,
+                lag_windows(y, config.y_lags, C - 1, T),
+                lag_windows(u, config.emission_u_lags, C, T),
+            ],
+            -1,
+        )
         with handlers.scope(prefix="g"):
             g_mean, g_var = sparse_gp_model(
                 Xg.reshape(B * T, -1), d_out=P, config=config.emission
@@ -581,7 +617,9 @@ class LatentRGP(SVIArchitecture):
             exo = lag_windows(h, L, L, T)
         with handlers.scope(prefix="g"):
             sparse_gp_guide(
-                d_in=exo.shape[-1] + config.y_lags * y.shape[-1],
+                d_in=exo.shape[-1]
+                + config.y_lags * y.shape[-1]
+                + config.emission_u_lags * u.shape[-1],
                 d_out=y.shape[-1],
                 config=config.emission,
             )
@@ -626,6 +664,7 @@ class LatentRGP(SVIArchitecture):
             )
         u_all = sequence.u if config.lag_u > 0 else np.zeros((sequence.T, 0))
         u_win = control_windows(sequence, config.lag_u, seed_length, h_steps)
+        u_win_g = u_win if config.control_to_emission else u_win[:, :0]
         dtype = jnp.asarray(params["noise_y"]).dtype
         ctx_y = jnp.asarray(sequence.y[None, seed_length - C : seed_length], dtype)
         ctx_u = jnp.asarray(u_all[None, seed_length - C : seed_length], dtype)
@@ -686,6 +725,7 @@ class LatentRGP(SVIArchitecture):
             h0,
             seed_y,
             jnp.asarray(u_win, dtype),
+            jnp.asarray(u_win_g, dtype),
             k_roll,
         )
         S = num_paths
@@ -707,8 +747,23 @@ class LatentRGP(SVIArchitecture):
 
 
 @partial(jax.jit)
-def _simulate(posts, alphas, post_g, alpha_g, noise_h, noise_y, h0, seed_y, u_win, key):  # noqa: ANN001, ANN202
+def _simulate(
+    posts,
+    alphas,
+    post_g,
+    alpha_g,
+    noise_h,
+    noise_y,
+    h0,
+    seed_y,
+    u_win,
+    u_win_g,
+    key,
+):
     """Joint free simulation of the latent layers and y; see :meth:`LatentRGP.predict`.
+
+    ``u_win (H_steps, L_u·D_u)`` drives the first latent layer and ``u_win_g`` (the
+    same windows with ``control_to_emission``, else ``(H_steps, 0)``) the emission.
 
     Returns:
         ``y (S, H_steps, D_y)`` and ``h (S, H_steps, H·D_h)``.
@@ -721,7 +776,7 @@ def _simulate(posts, alphas, post_g, alpha_g, noise_h, noise_y, h0, seed_y, u_wi
 
     def step(carry, inputs):  # noqa: ANN001, ANN202
         hwins, ywin = carry
-        u_t, k = inputs
+        u_t, ug_t, k = inputs
         ks = jax.random.split(k, H + 1)
         exo = jnp.broadcast_to(u_t, (S, u_t.shape[-1]))
         new, hs = [], []
@@ -734,7 +789,8 @@ def _simulate(posts, alphas, post_g, alpha_g, noise_h, noise_y, h0, seed_y, u_wi
             new.append(window)
             hs.append(h_t)
             exo = window
-        mean, var = post_g.f_given_u(jnp.concatenate([exo, ywin], -1), alpha_g)
+        ug = jnp.broadcast_to(ug_t, (S, ug_t.shape[-1]))
+        mean, var = post_g.f_given_u(jnp.concatenate([exo, ywin, ug], -1), alpha_g)
         y_t = mean + jnp.sqrt(var + noise_y) * jax.random.normal(
             ks[H], mean.shape, mean.dtype
         )
@@ -742,5 +798,5 @@ def _simulate(posts, alphas, post_g, alpha_g, noise_h, noise_y, h0, seed_y, u_wi
             ywin = jnp.concatenate([y_t, ywin[:, : (Ly - 1) * Dy]], -1)
         return (tuple(new), ywin), (y_t, jnp.concatenate(hs, -1))
 
-    _, (ys, hs) = jax.lax.scan(step, (hwins, ywin), (u_win, keys))
+    _, (ys, hs) = jax.lax.scan(step, (hwins, ywin), (u_win, u_win_g, keys))
     return jnp.swapaxes(ys, 0, 1), jnp.swapaxes(hs, 0, 1)

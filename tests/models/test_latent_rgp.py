@@ -338,6 +338,96 @@ def test_stacked_layers_fit_and_predict():
 
 
 # ----------------------------------------------------------------------------------
+# the control in the observation layer (control_to_emission)
+# ----------------------------------------------------------------------------------
+
+
+def _direct_control_system(rng: np.random.Generator, T: int, name: str) -> Sequence:
+    """``y_{t,k} = sin(2.5 u_{t,k}) + ε`` with i.i.d. ``u ~ U(−1, 1)^2``: y depends on
+    the current control only, the hidden dynamics are irrelevant."""
+    u = rng.uniform(-1.0, 1.0, (T, 2))
+    y = np.sin(2.5 * u) + 0.05 * rng.standard_normal((T, 2))
+    return Sequence(y, u, name=name)
+
+
+def _direct_control_config(control_to_emission: bool) -> Config:
+    return Config(
+        latent_dim=1,
+        lag_h=2,
+        lag_y=2,
+        lag_u=1,
+        control_to_emission=control_to_emission,
+        subsequence_length=25,
+        transition=_analytic(10),
+        emission=_analytic(10),
+        recognition=RecognitionConfig(kind="window", **SMALL),
+        encoder=EncoderConfig(**SMALL),
+        init_noise_h=1e-3,
+        init_noise_y=1e-2,
+    )
+
+
+@pytest.mark.slow
+def test_control_to_emission_fits_a_direct_control_map():
+    """Two controls reach y through a D_h = 1 latent bottleneck unless g reads ū_t.
+
+    Free-simulation MSE of the 10-path mean on a held-out sequence (var y ≈ 0.61),
+    200 Adam steps: measured 0.016 with the option and 0.33 without (seed 0); the
+    bounds leave 6× slack on the first and demand a 5× gap.
+    """
+    rng = np.random.default_rng(0)
+    train = SequenceBatch([_direct_control_system(rng, 80, f"s{i}") for i in range(3)])
+    test = _direct_control_system(rng, 80, "test")
+    tc = TrainConfig(stages=(Stage(steps=200, learning_rate=0.02),))
+    mse = {}
+    for on in (True, False):
+        fitted = ARCH.fit(train, _direct_control_config(on), tc, seed=0)
+        pred = fitted.predict(test, seed_length=5, num_paths=10, seed=1)
+        mse[on] = float(np.mean((pred.mean[5:] - test.y[5:]) ** 2))
+    assert mse[True] < 0.1, mse
+    assert mse[True] < 0.2 * mse[False], mse
+
+
+@pytest.mark.parametrize("observation_history", [True, False])
+def test_control_to_emission_shapes_and_predict(observation_history):
+    train, test = toy.toy_control(0, n_train=1, n_test=1, length=40)
+    D_y, D_u = train.D_y, train.D_u
+    cfg = Config(
+        latent_dim=2,
+        lag_h=2,
+        lag_y=3,
+        lag_u=2,
+        observation_history=observation_history,
+        control_to_emission=True,
+        subsequence_length=15,
+        transition=_analytic(4),
+        emission=_analytic(4),
+        recognition=RecognitionConfig(kind="window", hidden=(4,)),
+        encoder=EncoderConfig(hidden=(4,)),
+    )
+    tc = TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
+    fitted = ARCH.fit(train, cfg, tc, seed=0)
+    d_g = 2 * 2 + cfg.y_lags * D_y + 2 * D_u  # [h̄_t, ȳ_{t−1}, ū_t]
+    assert fitted.params["g/Z"].shape[-1] == d_g
+    assert fitted.params["f/Z"].shape[-1] == 2 * 2 + 2 * D_u  # f is unchanged
+    pred = fitted.predict(test[0], seed_length=5, horizon=8, num_paths=3, seed=0)
+    assert pred.samples.shape == (3, 13, D_y)
+    assert pred.latent_samples.shape == (3, 13, 2)
+    assert np.all(np.isfinite(pred.samples))
+    again = fitted.predict(test[0], seed_length=5, horizon=8, num_paths=3, seed=0)
+    np.testing.assert_array_equal(pred.samples, again.samples)
+
+
+def test_control_to_emission_without_controls():
+    train, _ = toy.sine(0)
+    cfg = Config(lag_h=2, lag_y=2, lag_u=1, control_to_emission=True)
+    with pytest.raises(
+        IncompatibleDataError, match=r"control_to_emission=True\) needs a control"
+    ):
+        ARCH.training_data(train, cfg)
+
+
+# ----------------------------------------------------------------------------------
 # bad input
 # ----------------------------------------------------------------------------------
 
@@ -360,6 +450,10 @@ def test_stacked_layers_fit_and_predict():
             "needs a subsequence_length",
         ),
         ({"init_noise_h": 0.0}, "init_noise_h must be a positive"),
+        (
+            {"control_to_emission": True},
+            "control_to_emission=True .* needs lag_u >= 1, got lag_u=0",
+        ),
         ({"recognition": {"hidden": (200, 0)}}, r"hidden layer widths must be > 0"),
         ({"recognition": {"hidden": (-5,)}}, r"hidden layer widths must be > 0"),
         ({"recognition": {"window": 0}}, "RecognitionConfig.window must be > 0"),
