@@ -144,17 +144,27 @@ def frame_strip(
     n_frames: int = 8,
     frame_rate: float | None = None,
     labels: tuple[str, str] = ("ground truth", "prediction"),
+    frames: SequenceABC[int] | None = None,
+    notes: tuple[SequenceABC[str] | None, ...] | None = None,
+    note_colours: dict[str, str] | None = None,
 ) -> Path:
-    """Write a PNG strip of evenly spaced frames: truth on top, prediction below.
+    """Write a PNG strip of frames: truth on top, prediction below.
+
+    Each row has its label as a header line above it; each panel is titled with
+    its time and, if given, its note (e.g. the motion phase of that frame).
 
     Args:
         path: output PNG.
         skeleton: the skeleton.
         truth: ``(T, J, 3)`` FK positions (ASF units).
         prediction: ``(T', J, 3)`` or ``None`` (then one row).
-        n_frames: panels per row.
+        n_frames: panels per row, evenly spaced (ignored when ``frames`` is given).
         frame_rate: Hz, to label panels with time; else frame index.
         labels: row labels.
+        frames: the frame indices to draw (the same in every row).
+        notes: per row, one string per frame of that row (``(T,)``) shown under
+            the panel's time, or ``None`` for none.
+        note_colours: note → text colour of the panel title (default black).
 
     Returns:
         ``path``.
@@ -164,24 +174,36 @@ def frame_strip(
     if prediction is not None:
         rows.append(to_metres(prediction, skeleton))
     ground = float(min(r[..., 2].min() for r in rows))
-    fig = _figure(1.6 * n_frames, 2.4 * len(rows))
-    for r, (pos, label) in enumerate(zip(rows, labels, strict=False)):
-        idx = np.linspace(0, pos.shape[0] - 1, n_frames).round().astype(int)
-        for c, t in enumerate(idx):
-            ax = fig.add_subplot(
-                len(rows), n_frames, r * n_frames + c + 1, projection="3d"
+    n_t = min(r.shape[0] for r in rows)
+    if frames is None:
+        idx = np.linspace(0, n_t - 1, n_frames).round().astype(int)
+    else:
+        idx = np.asarray(frames, dtype=int)
+        if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= n_t:
+            raise ValueError(
+                f"frames must be indices in [0, {n_t}), got {list(np.atleast_1d(idx))}"
             )
+    n_cols = len(idx)
+    notes = tuple(notes) if notes is not None else (None,) * len(rows)
+    colours = note_colours or {}
+    fig = _figure(1.6 * n_cols, 2.6 * len(rows))
+    sub = fig.subfigures(len(rows), 1, squeeze=False)[:, 0]
+    for r, (pos, label) in enumerate(zip(rows, labels, strict=False)):
+        sub[r].suptitle(
+            label, x=0.005, y=0.99, ha="left", va="top", fontsize=10, weight="bold"
+        )
+        note = notes[r] if r < len(notes) else None
+        for c, t in enumerate(idx):
+            ax = sub[r].add_subplot(1, n_cols, c + 1, projection="3d")
             when = f"{t / frame_rate:.2f} s" if frame_rate else f"frame {t}"
             lims = _limits(rows, centre=pos[t, 0], ground=ground)
+            text = f"{when}\n{note[t]}" if note is not None else when
             draw_stick_figure(
-                ax,
-                pos[t],
-                skeleton,
-                limits=lims,
-                ground=ground,
-                title=(f"{label}\n{when}" if c == 0 else when),
+                ax, pos[t], skeleton, limits=lims, ground=ground, title=text
             )
-    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.9, wspace=0, hspace=0.1)
+            if note is not None and note[t] in colours:
+                ax.title.set_color(colours[note[t]])
+        sub[r].subplots_adjust(left=0, right=1, bottom=0, top=0.82, wspace=0)
     path = Path(path)
     fig.savefig(path)
     return path
@@ -195,6 +217,7 @@ def animate_gif(
     fps: float = 30.0,
     prediction: np.ndarray | None = None,
     title: str | None = None,
+    notes: SequenceABC[str] | None = None,
 ) -> Path:
     """Write an animated GIF (Pillow writer), optionally truth beside prediction.
 
@@ -205,6 +228,8 @@ def animate_gif(
         fps: frames per second of the GIF (use the motion's frame rate).
         prediction: ``(T, J, 3)`` drawn in a second panel.
         title: figure title.
+        notes: one string per frame (``(T,)``), shown under the time (e.g. the
+            motion phase).
 
     Returns:
         ``path``.
@@ -235,7 +260,8 @@ def animate_gif(
                 skeleton,
                 limits=lims,
                 ground=ground,
-                title=f"{label} {t / fps:.2f} s",
+                title=f"{label} {t / fps:.2f} s"
+                + (f"\n{notes[t]}" if notes is not None else ""),
             )
         return []
 

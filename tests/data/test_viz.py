@@ -22,6 +22,24 @@ def test_frame_strip_png(tiny_skeleton, tmp_path):
     assert im.format == "PNG" and min(im.size) >= 400
 
 
+def test_frame_strip_with_chosen_frames_and_phase_notes(tiny_skeleton, tmp_path):
+    pos = _walk(tiny_skeleton)
+    phases = ["walk"] * 3 + ["blend", "run", "run"]
+    out = frame_strip(
+        tmp_path / "s.png",
+        tiny_skeleton,
+        pos,
+        pos[::-1],
+        frame_rate=30.0,
+        frames=[0, 3, 5],
+        notes=(phases, phases),
+        note_colours={"run": "tab:purple"},
+    )
+    assert Image.open(out).format == "PNG"
+    with pytest.raises(ValueError, match=r"frames must be indices in \[0, 6\)"):
+        frame_strip(tmp_path / "t.png", tiny_skeleton, pos, frames=[0, 6])
+
+
 @pytest.mark.timeout(60)
 def test_gif(tiny_skeleton, tmp_path):
     pos = _walk(tiny_skeleton, n=4)
