@@ -28,7 +28,10 @@ evaluation protocol. The format (every table but ``[config]`` is validated here;
     normalise_u = true                # normalise controls too
 
     [thesis]                          # optional: the reference thesis's MSE
-    walk = [0.337, 0.245, 0.308, 0.311]   # per test sequence, keyed by dataset
+    cmu_walk = [0.337, 0.245, 0.308, 0.311]   # per test sequence, keyed by dataset
+    [thesis.table_4_2]                # optional: another table's numbers for the
+    cmu_run = [0.336, 0.36, 0.297, 0.339] # same preset, where the thesis's tables
+                                          # disagree (read by the report)
 
 Omitted fields take the architecture's / ``TrainConfig``'s defaults. The resolved
 configuration (defaults filled in) is what :meth:`Preset.config_hash` hashes, so a
@@ -153,6 +156,8 @@ class Preset:
         train: the resolved training configuration.
         protocol: the evaluation protocol.
         thesis: reference numbers per dataset (per test sequence).
+        thesis_tables: table name → dataset → numbers, for a thesis table whose
+            values for this preset differ from ``thesis`` (``[thesis.NAME]``).
         path: the file it came from (``None`` for presets built in code).
     """
 
@@ -163,6 +168,9 @@ class Preset:
     train: TrainConfig = field(default_factory=TrainConfig)
     protocol: Protocol = field(default_factory=Protocol)
     thesis: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    thesis_tables: dict[str, dict[str, tuple[float, ...]]] = field(
+        default_factory=dict
+    )
     path: Path | None = None
 
     def build_config(self, architecture: Any) -> Any:
@@ -328,6 +336,34 @@ def _parse_protocol(path, text, data: dict) -> Protocol:  # noqa: ANN001
     return Protocol(**data)
 
 
+def _thesis_values(path, text, table, ds, values) -> tuple[float, ...]:  # noqa: ANN001
+    vals = values if isinstance(values, list) else [values]
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
+        _fail(
+            path,
+            text,
+            ds,
+            table,
+            f"[{table}] {ds} must be a number or a list of numbers, got {values!r}",
+        )
+    return tuple(float(v) for v in vals)
+
+
+def _parse_thesis(path, text, data: dict):  # noqa: ANN001, ANN202
+    """``[thesis]``: dataset → numbers, plus ``[thesis.NAME]`` sub-tables."""
+    thesis: dict[str, tuple[float, ...]] = {}
+    tables: dict[str, dict[str, tuple[float, ...]]] = {}
+    for key, values in data.items():
+        if isinstance(values, dict):
+            tables[key] = {
+                ds: _thesis_values(path, text, f"thesis.{key}", ds, v)
+                for ds, v in values.items()
+            }
+        else:
+            thesis[key] = _thesis_values(path, text, "thesis", key, values)
+    return thesis, tables
+
+
 def parse_preset(
     data: dict[str, Any], *, path: Path | None = None, text: str | None = None
 ) -> Preset:
@@ -360,20 +396,7 @@ def parse_preset(
             None,
             f"preset name {data['name']!r} must equal the file name {path.stem!r}",
         )
-    thesis: dict[str, tuple[float, ...]] = {}
-    for ds, values in data.get("thesis", {}).items():
-        vals = values if isinstance(values, list) else [values]
-        if not all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in vals
-        ):
-            _fail(
-                path,
-                text,
-                ds,
-                "thesis",
-                f"[thesis] {ds} must be a number or a list of numbers, got {values!r}",
-            )
-        thesis[ds] = tuple(float(v) for v in vals)
+    thesis, tables = _parse_thesis(path, text, data.get("thesis", {}))
     return Preset(
         name=data["name"],
         architecture=data["architecture"],
@@ -382,6 +405,7 @@ def parse_preset(
         train=_parse_train(path, text, data.get("train", {})),
         protocol=_parse_protocol(path, text, data.get("protocol", {})),
         thesis=thesis,
+        thesis_tables=tables,
         path=path,
     )
 
