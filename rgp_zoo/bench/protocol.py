@@ -21,11 +21,19 @@ For a preset with normalisation scheme ``s`` (``per_sequence``, ``global`` or
    seed frames included. For ``global``/``none`` presets the two normalisations
    coincide and one simulation serves both.
 
+4. **Foot skate (mocap with a skeleton).** The honest forecast's mean path, in
+   original units, after the seed window, through forward kinematics:
+   :func:`rgp_zoo.data.mocap.plausibility.foot_skate` in cm/s (its own lowest foot
+   point as the ground), with the recorded frames' value beside it
+   (``foot_skate_truth``: real capture is not skate-free).
+
 Every scalar score is the mean over test sequences (each sequence scored on its
 own); per-step scores are averaged over the sequences that reach that step. The
-per-sequence ``mse``/``mse_thesis`` are kept too (the thesis reports per sequence).
+per-sequence ``mse``/``mse_thesis``/``foot_skate`` and the sequences' class
+labels (``Sequence.label``) are kept too (the thesis reports per sequence).
 
-Cost: one ``fit`` plus one or two ``predict`` calls per test sequence.
+Cost: one ``fit`` plus one or two ``predict`` calls per test sequence; foot skate
+one forward kinematics pass ``O(H·J)`` per test sequence.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ import numpy as np
 from rgp_zoo.data.normalise import Normaliser, fit_normalisers, normalise_batch
 from rgp_zoo.data.sequence import SequenceBatch
 
-__all__ = ["ProtocolResult", "evaluate", "honest_normaliser"]
+__all__ = ["ProtocolResult", "evaluate", "forecast_foot_skate", "honest_normaliser"]
 
 
 @dataclasses.dataclass
@@ -51,7 +59,8 @@ class ProtocolResult:
         metrics: scalar scores (``coverage`` is a list over ``levels``).
         per_step: ``mse``/``crps`` per horizon step, ``(H_max,)`` lists (NaN past
             a sequence's end).
-        per_sequence: names and ``mse``/``mse_thesis`` per test sequence.
+        per_sequence: names, labels (``""`` for none) and ``mse``/``mse_thesis``/
+            ``foot_skate`` per test sequence.
         elbo_trace: ELBO per observation per logged step.
         fit_seconds, compile_seconds, predict_seconds: timings.
         samples: test-sequence name → (paths ``(S, T, D)``, truth ``(T, D)``) in
@@ -101,6 +110,30 @@ def _coverage(scores: dict[str, Any], levels: tuple[float, ...]) -> list[float]:
     return out
 
 
+def forecast_foot_skate(
+    values: np.ndarray, skeleton: Any, frame_rate: float | None, seed_length: int
+) -> float:
+    """Foot skate (cm/s) of one motion's frames after the seed window.
+
+    Args:
+        values: ``(T, 62)`` channel values in original units (ASF lengths, degrees).
+        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.asf.Skeleton`.
+        frame_rate: Hz (``None``: NaN, speeds need it).
+        seed_length: frames to leave out at the start.
+
+    Returns:
+        The mean horizontal foot speed over contact steps; NaN when there are
+        fewer than 2 frames, no contact, no frame rate or non-finite values.
+    """
+    from rgp_zoo.data.mocap.plausibility import foot_skate
+
+    v = np.asarray(values, dtype=float)[seed_length:]
+    if not frame_rate or v.shape[0] < 2 or not np.all(np.isfinite(v)):
+        return float("nan")
+    with np.errstate(all="ignore"):
+        return foot_skate(skeleton.forward_kinematics(v), skeleton, float(frame_rate))
+
+
 def _finite_or_nan(x: Any) -> float:
     try:
         v = float(x)
@@ -121,6 +154,7 @@ def evaluate(
     horizon: int | None,
     levels: tuple[float, ...],
     score_fn: Any = None,
+    skeleton: Any = None,
 ) -> ProtocolResult:
     """Run the protocol for one task (see the module docstring).
 
@@ -136,6 +170,8 @@ def evaluate(
         horizon: cap on simulated steps (``None``: to the end).
         levels: coverage levels.
         score_fn: defaults to :func:`rgp_zoo.metrics.score_forecast`.
+        skeleton: the dataset's skeleton (mocap): adds ``foot_skate`` and
+            ``foot_skate_truth``; ``None``: both NaN.
 
     Raises:
         Whatever fitting or prediction raises (the runner records it).
@@ -166,6 +202,8 @@ def evaluate(
     coverage: list[list[float]] = []
     steps: dict[str, list[np.ndarray]] = {"mse": [], "crps": []}
     names: list[str] = []
+    labels: list[str] = []
+    skate: dict[str, list[float]] = {"foot_skate": [], "foot_skate_truth": []}
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     deterministic = False
     t_pred = 0.0
@@ -222,10 +260,22 @@ def evaluate(
             np.asarray(sc.get("crps_per_step", np.full(H, np.nan)), dtype=float)
         )
         names.append(seq.name)
-        samples[seq.name] = (
-            honest.inverse_y(np.asarray(pred.samples)),
-            np.asarray(seq.y[: L + H]),
-        )
+        labels.append(seq.label or "")
+        paths = honest.inverse_y(np.asarray(pred.samples))
+        samples[seq.name] = (paths, np.asarray(seq.y[: L + H]))
+        if skeleton is not None:
+            with np.errstate(all="ignore"):
+                mean_path = paths.mean(axis=0)
+            rate = seq.frame_rate
+            skate["foot_skate"].append(
+                forecast_foot_skate(mean_path, skeleton, rate, L)
+            )
+            skate["foot_skate_truth"].append(
+                forecast_foot_skate(seq.y[: L + H], skeleton, rate, L)
+            )
+        else:
+            skate["foot_skate"].append(float("nan"))
+            skate["foot_skate_truth"].append(float("nan"))
 
     h_max = max(len(a) for a in steps["mse"])
     per_step = {}
@@ -243,7 +293,13 @@ def evaluate(
         arr = np.asarray(v, dtype=float)
         return float(np.mean(arr)) if arr.size else float("nan")
 
+    def _nanmean(v: list[float]) -> float:
+        arr = np.asarray(v, dtype=float)
+        ok = np.isfinite(arr)
+        return float(np.mean(arr[ok])) if ok.any() else math.nan
+
     metrics: dict[str, Any] = {k: _mean(v) for k, v in scalars.items()}
+    metrics.update({k: _nanmean(v) for k, v in skate.items()})
     metrics["coverage"] = np.asarray(coverage, dtype=float).mean(axis=0).tolist()
     trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
     metrics["elbo_per_obs"] = _finite_or_nan(fitted.final_elbo_per_obs)
@@ -253,8 +309,10 @@ def evaluate(
         per_step=per_step,
         per_sequence={
             "names": names,
+            "labels": labels,
             "mse": scalars["mse"],
             "mse_thesis": scalars["mse_thesis"],
+            "foot_skate": skate["foot_skate"],
         },
         elbo_trace=trace.tolist(),
         fit_seconds=fit_seconds,

@@ -108,6 +108,7 @@ class TaskPayload:
     x64: bool = True
     svi_progress: bool = False
     commit: str = ""
+    skeleton: Any = None
 
 
 def _error_line(exc: BaseException) -> str:
@@ -213,6 +214,7 @@ def execute_task(payload: TaskPayload) -> tuple[dict[str, Any], dict | None]:
                 num_paths=payload.num_paths,
                 horizon=payload.horizon,
                 levels=payload.levels,
+                skeleton=payload.skeleton,
             )
         rec.update(
             metrics=res.metrics,
@@ -369,6 +371,7 @@ def build_payloads(
                     x64=x64,
                     svi_progress=svi_progress,
                     commit=commit,
+                    skeleton=getattr(plan.datasets[d], "skeleton", None),
                 )
             )
     return out
@@ -508,6 +511,11 @@ def run_suite(
                 for p in plan.presets
             },
             thesis={p: pr.thesis for p, pr in plan.presets.items() if pr.thesis},
+            thesis_tables={
+                p: pr.thesis_tables
+                for p, pr in plan.presets.items()
+                if pr.thesis_tables
+            },
             seed_length={p: pr.protocol.seed_length for p, pr in plan.presets.items()},
             normalisation={
                 p: pr.protocol.normalisation for p, pr in plan.presets.items()

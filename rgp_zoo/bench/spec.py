@@ -113,6 +113,7 @@ COLUMNS: dict[str, Column] = {
         Column("fit_seconds", "fit s", "lower", "fit_seconds"),
         Column("predict_seconds", "predict s", "lower", "predict_seconds"),
         Column("compile_seconds", "compile s", "lower", "compile_seconds"),
+        Column("foot_skate", "foot skate cm/s", "lower", "foot_skate"),
     ]
 }
 _COVERAGE = re.compile(r"^coverage_(\d{1,3})$")

@@ -24,7 +24,10 @@ ELBO steps) and ``sequence`` (test sequences, per dataset, NaN-padded). Variable
 ``elbo_per_obs``, ``mse``, ``mse_thesis``, ``rmse``, ``nlpd``, ``crps``,
 ``coverage(level)``, ``calibration_error``, ``mse_per_step(horizon)``,
 ``crps_per_step(horizon)``, ``elbo_trace(step)``, ``mse_seq(sequence)``,
-``mse_thesis_seq(sequence)``, ``fit_seconds``, ``predict_seconds``,
+``mse_thesis_seq(sequence)``, ``foot_skate``/``foot_skate_truth`` (cm/s, mocap
+with a skeleton; NaN otherwise) and ``foot_skate_seq(sequence)``,
+``sequence_label(dataset, sequence)`` (the test sequences' classes, ``""`` when
+unlabelled), ``fit_seconds``, ``predict_seconds``,
 ``compile_seconds``, ``status`` (``ok``/``failed``/``diverged``/``skipped``/
 ``missing``), ``error``, ``task_seed``, ``commit``; ``config_hash(preset)``;
 provenance in ``attrs``. The sample files are InferenceData netCDF
@@ -307,19 +310,24 @@ def assemble(
         "crps",
         "calibration_error",
         "elbo_per_obs",
+        "foot_skate",
+        "foot_skate_truth",
     )
     timing = ("fit_seconds", "predict_seconds", "compile_seconds", "wall_seconds")
     arr = {k: np.full(shape, np.nan) for k in scalar_names + timing}
     cov = np.full(shape + (K,), np.nan)
     per_step = {k: np.full(shape + (H,), np.nan) for k in ("mse", "crps")}
     trace = np.full(shape + (T,), np.nan)
-    seq_mse = {k: np.full(shape + (Q,), np.nan) for k in ("mse", "mse_thesis")}
+    seq_mse = {
+        k: np.full(shape + (Q,), np.nan) for k in ("mse", "mse_thesis", "foot_skate")
+    }
     status = np.full(shape, "missing", dtype=object)
     error = np.full(shape, "", dtype=object)
     commit = np.full(shape, "", dtype=object)
     task_seed = np.full(shape, -1, dtype=np.int64)
     deterministic = np.zeros(shape, dtype=bool)
     seq_names = np.full((D, Q), "", dtype=object)
+    seq_labels = np.full((D, Q), "", dtype=object)
     pi = {p: i for i, p in enumerate(presets)}
     di = {d: i for i, d in enumerate(datasets)}
     for (p, d), reason in skipped.items():
@@ -353,6 +361,8 @@ def assemble(
                 seq_mse[k][idx + (slice(0, v.size),)] = v
             for j, n in enumerate(qs.get("names", [])):
                 seq_names[di[d], j] = n
+            for j, lab in enumerate(qs.get("labels", [])):
+                seq_labels[di[d], j] = lab or ""
         tr = np.asarray(r.get("elbo_trace", []), dtype=float)
         trace[idx + (slice(0, tr.size),)] = tr
 
@@ -364,6 +374,7 @@ def assemble(
     data_vars["elbo_trace"] = (dims + ("step",), trace)
     data_vars["mse_seq"] = (dims + ("sequence",), seq_mse["mse"])
     data_vars["mse_thesis_seq"] = (dims + ("sequence",), seq_mse["mse_thesis"])
+    data_vars["foot_skate_seq"] = (dims + ("sequence",), seq_mse["foot_skate"])
     data_vars["status"] = (dims, status.astype(str))
     data_vars["error"] = (dims, error.astype(str))
     data_vars["commit"] = (dims, commit.astype(str))
@@ -374,6 +385,7 @@ def assemble(
         np.asarray([config_hashes.get(p, "") for p in presets], dtype=str),
     )
     data_vars["sequence_name"] = (("dataset", "sequence"), seq_names.astype(str))
+    data_vars["sequence_label"] = (("dataset", "sequence"), seq_labels.astype(str))
     coords = {
         "preset": np.asarray(presets, dtype=str),
         "dataset": np.asarray(datasets, dtype=str),
@@ -406,6 +418,7 @@ def assemble(
         "calibration_error": "lower",
         "elbo_per_obs": "higher",
         "coverage": "nominal",
+        "foot_skate": "lower",
     }
     for k, o in orient.items():
         ds[k].attrs["orientation"] = o
@@ -419,6 +432,12 @@ def assemble(
     )
     ds["nlpd"].attrs["long_name"] = "negative log predictive density per observation"
     ds["elbo_per_obs"].attrs["long_name"] = "final ELBO per observation"
+    for k, what in (("foot_skate", "the mean forecast"), ("foot_skate_truth", "the "
+                    "recorded test frames")):
+        ds[k].attrs["long_name"] = (
+            f"foot skate of {what} after the seed window, cm/s (mocap)"
+        )
+        ds[k].attrs["units"] = "cm/s"
     return ds
 
 

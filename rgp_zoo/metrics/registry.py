@@ -144,9 +144,10 @@ def _build() -> dict[str, Metric]:
                description="wall time of free simulation over the test sequences"),
         Metric(name="compile_seconds", orientation="lower", unit="s",
                description="wall time of the first (compiling) training step"),
-        Metric(name="foot_skate", orientation="lower", unit="length/frame",
-               description="mean horizontal foot displacement per frame while the "
-                           "foot is in ground contact (motion capture)"),
+        Metric(name="foot_skate", orientation="lower", unit="cm/s",
+               description="mean horizontal foot speed while the foot is in "
+                           "ground contact (motion capture; "
+                           "rgp_zoo.data.mocap.plausibility.foot_skate)"),
     ]
     return {m.name: m for m in entries}
 
