@@ -13,7 +13,9 @@ folder, ``docs/results/<suite>.md`` and PNGs in ``docs/results/<suite>/``, and
 * a provenance line above every table (package version, commit, date, machine,
   device, precision, and the command that produced the results);
 * failed, diverged and skipped tasks listed under the table, with their error;
-* where presets carry the thesis's numbers, a per-test-sequence comparison;
+* where presets carry the thesis's numbers, a per-test-sequence comparison, and
+  for CMU walk/run the thesis's Tables 4.1 and 4.2 with honest scores and foot
+  skate beside them (:mod:`rgp_zoo.bench.thesis_tables`);
 * under each table, the forecasts of seed 0 on the first test sequence, drawn
   from the folder's committed summaries (:mod:`rgp_zoo.bench.summary`): truth,
   mean and ±2σ band of a few channels for every preset in one PNG, and for mocap
@@ -57,6 +59,7 @@ __all__ = [
     "render_index",
     "render_markdown",
     "report",
+    "sequence_stats",
     "summarise",
     "write_plots",
 ]
@@ -218,21 +221,39 @@ def _thesis_table(ds, di: int) -> list[str]:  # noqa: ANN001
     ]
     for pi, p in rows:
         ref = thesis[p][d]
-        vals = np.where(
-            ds["status"].values[pi, di, :, None] == "ok",
-            ds["mse_thesis_seq"].values[pi, di],
-            np.nan,
-        )
         cells = []
         for q in range(len(names)):
-            v = vals[:, q][np.isfinite(vals[:, q])]
-            n = int(v.size)
-            m = float(np.mean(v)) if n else math.nan
-            se = float(np.std(v, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+            m, se, n = sequence_stats(ds, "mse_thesis_seq", pi, di, q)
             r = f" (thesis {ref[q]:.3f})" if q < len(ref) else ""
             cells.append(_cell(m, se, n, n) + r)
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     return lines
+
+
+def sequence_stats(
+    ds,  # noqa: ANN001
+    var: str,
+    pi: int,
+    di: int,
+    q: int,
+) -> tuple[float, float, int]:
+    """Mean, standard error and n over the ok seeds of one test sequence's score.
+
+    Args:
+        ds: a ``results.nc`` Dataset.
+        var: a ``(preset, dataset, seed, sequence)`` variable, e.g. ``mse_thesis_seq``.
+        pi: preset index.
+        di: dataset index.
+        q: sequence index.
+    """
+    vals = np.where(
+        ds["status"].values[pi, di] == "ok", ds[var].values[pi, di, :, q], np.nan
+    )
+    v = vals[np.isfinite(vals)]
+    n = int(v.size)
+    m = float(np.mean(v)) if n else math.nan
+    se = float(np.std(v, ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    return m, se, n
 
 
 def _compute_lines(ds) -> list[str]:  # noqa: ANN001
@@ -352,6 +373,9 @@ def render_markdown(  # noqa: ANN201
         f"included). {ds.attrs.get('num_paths', '?')} sample paths per forecast.",
         "",
     ]
+    from rgp_zoo.bench.thesis_tables import thesis_sections
+
+    out += thesis_sections(ds)
     for group, datasets in _groups(ds).items():
         out += [f"## {group}", ""]
         for d in datasets:
