@@ -303,6 +303,34 @@ def render(report: dict) -> str:
             )
         lines.append("")
 
+    lat = report.get("latent", {})
+    if lat.get("rows"):
+        from perf_latent import latent_table  # noqa: PLC0415
+
+        sz = lat.get("sizes", {})
+        narx = max(
+            (r["x_narx"] for r in lat["rows"] if r["label"].startswith(("latent", "gp_ssm"))),
+            default=float("nan"),
+        )
+        slow = max((r["compile_s"] for r in lat["rows"]), default=float("nan"))
+        lines += [
+            "## Latent RGP and GP-SSM",
+            "",
+            f"Thesis sizes: D_y = {sz.get('d_y')}, D_u = {sz.get('d_u')}, lags "
+            f"{sz.get('lags')}, M = {sz.get('m')}, D_h = {sz.get('d_h')}, minibatches of "
+            f"{sz.get('b')} subsequences of {sz.get('t_sub')} steps, float64, each row "
+            "fitted once through `fit_svi` with the step cache cleared (median over "
+            "chunks of 50 steps). *x NARX* is the step time over GP-NARX's at equal M "
+            "and batch (500 windows); *init s* is the eager set-up before the first "
+            "step (windows, first trace, parameter init).",
+            "",
+            latent_table(lat["rows"]),
+            "",
+            f"Target ≤ 2x NARX: worst {narx:.2f}x ({_target(narx <= 2)}); compile "
+            f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)}).",
+            "",
+        ]
+
     pr = report.get("peer", {})
     lines += ["## Peer: GPJax", ""]
     if pr.get("status") == "ok":

@@ -13,7 +13,14 @@ the compiled-step cache cleared; the first step's wall time is the compile time
 of the fit before the first step (data windows, the eager first trace of model
 and guide, parameter initialisation).
 
+A GP-NARX row at equal M and batch (the same 62 outputs, lags 20 for y and u,
+B = 10 × 50 = 500 windows per step) is the reference of issue 6's "within 2× of
+GP-NARX" target: *x NARX* = ms/step over the GP-NARX row's.
+
     python benchmarks/perf_latent.py [--steps 200] [--float32]
+
+``benchmarks/perf_svi.py`` runs :func:`measure` as its ``latent`` part, so the
+numbers land in ``benchmarks/results/perf_svi.json`` and ``docs/performance.md``.
 """
 
 from __future__ import annotations
@@ -84,29 +91,27 @@ def _time_fit(arch, train, config, steps: int, batch_size: int) -> dict[str, flo
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--steps",
-        type=int,
-        default=200,
-        help="SVI steps per configuration (chunks of 50)",
-    )
-    parser.add_argument("--float32", action="store_true", help="time in float32")
-    parser.add_argument("--only", default="", help="comma-separated row labels")
-    args = parser.parse_args()
-    jax.config.update("jax_enable_x64", not args.float32)
+D_Y, D_U, LAG, M, D_H, T_SUB, B = 62, 6, 20, 100, 2, 50, 10
+SIZES = {"d_y": D_Y, "d_u": D_U, "lags": LAG, "m": M, "d_h": D_H, "t_sub": T_SUB, "b": B}
+NARX_LABEL = "gp_narx (B = 500 windows)"
 
+
+def configurations() -> dict[str, tuple[str, object, int]]:
+    """Row label -> (architecture, config, batch size) at the thesis sizes."""
     from rgp_zoo.gp.layer import SparseGPConfig
-    from rgp_zoo.models import get_architecture
+    from rgp_zoo.models.gp_narx import Config as NARXConfig
     from rgp_zoo.models.gp_ssm import Config as SSMConfig
     from rgp_zoo.models.latent_rgp import Config as LatentConfig
     from rgp_zoo.models.recognition import EncoderConfig, RecognitionConfig
 
-    D_Y, D_U, LAG, M, D_H, T_SUB, B = 62, 6, 20, 100, 2, 50, 10
-    train = _data(4, 300, D_Y, D_U)
     gp = SparseGPConfig(num_inducing=M)
-    rows = {}
+    rows: dict[str, tuple[str, object, int]] = {
+        NARX_LABEL: (
+            "gp_narx",
+            NARXConfig(lag_y=LAG, lag_u=LAG, gp=SparseGPConfig(num_inducing=M)),
+            B * T_SUB,
+        )
+    }
     for kind in ("control", "window", "gru"):
         rows[f"latent_rgp 4.2a ({kind})"] = (
             "latent_rgp",
@@ -120,8 +125,9 @@ def main() -> None:
                 emission=gp,
                 recognition=RecognitionConfig(kind=kind),
             ),
+            B,
         )
-    rows["latent_rgp 4.2b (window)"] = (
+    rows["latent_rgp 4.2b (gru)"] = (
         "latent_rgp",
         LatentConfig(
             latent_dim=D_H,
@@ -131,7 +137,9 @@ def main() -> None:
             subsequence_length=T_SUB,
             transition=gp,
             emission=gp,
+            recognition=RecognitionConfig(kind="gru"),
         ),
+        B,
     )
     rows["gp_ssm D_x=64"] = (
         "gp_ssm",
@@ -142,9 +150,60 @@ def main() -> None:
             gp=gp,
             encoder=EncoderConfig(window=10),
         ),
+        B,
     )
-    only = [s.strip() for s in args.only.split(",") if s.strip()]
+    return rows
 
+
+def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
+    """Time every configuration (or those in ``only``) in this process.
+
+    Returns one dict per row: ``label``, ``ms_step``, ``ms_step_min``,
+    ``compile_s``, ``init_s``, ``x_narx`` (ms/step over the GP-NARX row's).
+    """
+    from rgp_zoo.models import get_architecture
+
+    train = _data(4, 300, D_Y, D_U)
+    out = []
+    for label, (name, cfg, batch) in configurations().items():
+        if only and label not in only and label != NARX_LABEL:
+            continue
+        res = _time_fit(get_architecture(name), train, cfg, steps, batch)
+        out.append({"label": label, **res})
+    ref = next((r["ms_step"] for r in out if r["label"] == NARX_LABEL), float("nan"))
+    for r in out:
+        r["x_narx"] = r["ms_step"] / ref
+    return out
+
+
+def latent_table(rows: list[dict]) -> str:
+    """Markdown table of :func:`measure`'s rows."""
+    lines = [
+        "| configuration | ms/step (median) | ms/step (min) | x NARX | compile s "
+        "| init s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['label']} | {r['ms_step']:.1f} | {r['ms_step_min']:.1f} | "
+            f"{r['x_narx']:.2f} | {r['compile_s']:.1f} | {r['init_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=200,
+        help="SVI steps per configuration (chunks of 50)",
+    )
+    parser.add_argument("--float32", action="store_true", help="time in float32")
+    parser.add_argument("--only", default="", help="comma-separated row labels")
+    args = parser.parse_args()
+    jax.config.update("jax_enable_x64", not args.float32)
+    only = tuple(s.strip() for s in args.only.split(",") if s.strip())
     device = jax.devices()[0]
     print(
         f"# rgp_zoo perf_latent: {platform.node()} · {device.platform} "
@@ -155,33 +214,7 @@ def main() -> None:
         f"# sizes: D_y={D_Y}, D_u={D_U}, lags={LAG}, M={M}, D_h={D_H}, "
         f"B={B} subsequences of {T_SUB}"
     )
-    header = (
-        f"| {'configuration':<28} | ms/step (median) | ms/step (min) | compile s "
-        "| init s |"
-    )
-    print(header)
-    print(
-        "|"
-        + "-" * 30
-        + "|"
-        + "-" * 18
-        + "|"
-        + "-" * 15
-        + "|"
-        + "-" * 11
-        + "|"
-        + "-" * 8
-        + "|"
-    )
-    for label, (name, cfg) in rows.items():
-        if only and label not in only:
-            continue
-        res = _time_fit(get_architecture(name), train, cfg, args.steps, B)
-        print(
-            f"| {label:<28} | {res['ms_step']:>16.1f} | {res['ms_step_min']:>13.1f} | "
-            f"{res['compile_s']:>9.1f} | {res['init_s']:>6.1f} |",
-            flush=True,
-        )
+    print(latent_table(measure(args.steps, only)), flush=True)
 
 
 if __name__ == "__main__":

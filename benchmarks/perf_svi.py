@@ -31,6 +31,9 @@ ratio measured in the same process, steps interleaved):
   run is a subprocess with a wall-clock limit, under both OpenBLAS settings.
 * **estimator** - ``analytic`` vs ``sampled_u`` at equal steps on the thesis sine.
 * **scaling** - ms per epoch against N and against M.
+* **latent** - ms per SVI step and compile time of the latent RGP (D_h = 2) and
+  GP-SSM at thesis sizes next to GP-NARX at equal M and batch
+  (``benchmarks/perf_latent.py``).
 * **peer** - GPJax's SVGP on the same problems when ``gpjax`` is importable
   (``pip install .[peer]``), with an ELBO agreement check at identical parameters.
 """
@@ -67,6 +70,7 @@ PARTS = (
     "estimator",
     "scaling",
     "precision",
+    "latent",
     "peer",
 )
 N_WINDOWS = 5000
@@ -887,6 +891,16 @@ def _peer_worker(task: dict) -> dict:
 WORKERS["peer"] = _peer_worker
 
 
+def _latent_worker(task: dict) -> dict:
+    from perf_latent import measure  # noqa: PLC0415 - beside this file
+
+    _set_precision("f64")
+    return {"rows": measure(task["steps"])}
+
+
+WORKERS["latent"] = _latent_worker
+
+
 # ------------------------------------------------------------------ orchestration
 
 
@@ -1267,6 +1281,20 @@ def main(argv: list[str] | None = None) -> int:
             )
             report["precision"] = txt
             print("\n" + txt)
+
+    if "latent" not in skip:
+        r = run_worker("latent", {"steps": 100 if mode == "quick" else 200}, 900, env)
+        report["latent"] = r.get("result", r)
+        if r["status"] == "ok":
+            from perf_latent import SIZES, latent_table  # noqa: PLC0415
+
+            report["latent"]["sizes"] = SIZES
+            print(
+                f"\nlatent RGP and GP-SSM at thesis sizes ({SIZES}), float64:\n"
+                + latent_table(report["latent"]["rows"])
+            )
+        else:
+            print(f"\nlatent: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
 
     if "peer" not in skip:
         try:

@@ -57,8 +57,11 @@ toy_control, 4.2a     1.662 / 0.391    1.622 / 0.362    1.681 / 0.057
 
 ``gru`` has the best ELBO everywhere and is the only kind that learns the
 controlled system; ``control`` forecasts the 4.2b sine best despite a much looser
-bound. The default is still ``window``: switching it changes every latent preset's
-config hash, so it lands together with a re-run of the committed results.
+bound. On CMU walking (latent V1, D_h = 1, ``benchmarks/cmu_walk_latent.py``)
+``gru`` matched ``window``'s test MSE (0.343 0.249 0.278 0.301 against 0.344
+0.251 0.277 0.302) and trained in about half the time (167–225 s against 373 s),
+because its backward scan replaces a ``W``-frame feature window per step.
+The default is therefore ``gru``.
 
 Cost per step of the scan: one MLP pass, ``O(B · Σ_k n_k n_{k+1})`` for layer
 widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
@@ -137,7 +140,7 @@ class RecognitionConfig:
         min_scale: floor added to σ (> 0).
     """
 
-    kind: str = "window"
+    kind: str = "gru"
     hidden: tuple[int, ...] = (200, 200)
     window: int = 10
     gru_size: int = 32
