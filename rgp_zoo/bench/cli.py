@@ -45,7 +45,9 @@ def _parser() -> argparse.ArgumentParser:
         "--only",
         default=None,
         metavar="PATTERN",
-        help="glob over preset/dataset, e.g. 'narx_*' or '*/sine'",
+        help="run only the tasks matching a glob over preset/dataset, e.g. "
+        "'narx_*' or '*/sine' (results.nc still covers the whole suite: the "
+        "others are reused or missing)",
     )
     r.add_argument("--jobs", type=int, default=1, help="parallel tasks")
     r.add_argument(
@@ -141,7 +143,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise SystemExit("--seeds must be >= 1")
         suite = dataclasses.replace(suite, seeds=args.seeds)
     out = Path(args.out or Path("bench-results") / suite.name)
-    suite = suite.restrict(args.only)
+    suite.restrict(args.only)  # fail fast on a pattern that matches nothing
     plan = check_suite(
         suite, regs, preset_dirs=args.presets_dir, data_dir=args.data_dir
     )
@@ -170,6 +172,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=show,
         svi_progress=show and kind == "local" and sys.stderr.isatty(),
         timeout_override=args.timeout,
+        only=args.only,
     )
     ds = read_results(out)
     print(format_table_console(ds))

@@ -391,8 +391,14 @@ def run_suite(
     timeout_override: float | None = None,
     provenance: dict[str, Any] | None = None,
     echo: Callable[[str], None] | None = None,
+    only: str | None = None,
 ) -> RunSummary:
     """Run (or resume) every task of ``plan`` into the results folder ``out``.
+
+    ``results.nc`` always covers the whole suite: with ``only`` (a glob over
+    ``preset/dataset``, the preset or the dataset, as ``--only``) just the matching
+    unfinished tasks run, the other finished ones are reused and the rest are
+    ``missing`` — so a long suite can be filled in pass by pass.
 
     Args:
         plan: from :func:`rgp_zoo.bench.spec.check_suite` (problems raise here).
@@ -408,9 +414,13 @@ def run_suite(
         timeout_override: replace the suite's per-task limit.
         provenance: attrs for ``results.nc`` (default: collected here).
         echo: where status lines go (default: the bar's ``write``).
+        only: restrict which tasks run (see above).
 
     Returns:
         The :class:`RunSummary`.
+
+    Raises:
+        SpecError: ``only`` matches no pair of the suite.
     """
     from tqdm.auto import tqdm
 
@@ -448,6 +458,9 @@ def run_suite(
             summary.reused.append(old)
         else:
             pending.append(pl)
+    if only:
+        selected = set(suite.restrict(only).pairs())
+        pending = [pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected]
 
     bar = tqdm(
         total=len(pending),

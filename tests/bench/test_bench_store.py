@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from bench_helpers import REPO, run_cli, write_preset, write_suite
 
-from rgp_zoo.bench.errors import ResultsFormatError
+from rgp_zoo.bench.errors import ResultsFormatError, SpecError
 from rgp_zoo.bench.runner import run_suite
 from rgp_zoo.bench.spec import check_suite, load_suite
 from rgp_zoo.bench.store import FORMAT_VERSION, read_results
@@ -230,3 +230,23 @@ def test_sigkill_mid_sweep_loses_and_recomputes_nothing(tmp_path) -> None:  # no
     ds = read_results(out)
     assert set(ds["status"].values.ravel()) == {"ok"}
     assert not list(out.glob("*/.*.tmp"))
+
+
+def test_only_runs_a_subset_and_results_cover_the_suite(tiny, tmp_path, doubles) -> None:  # noqa: ANN001
+    suite, pdir = tiny
+    out = tmp_path / "out"
+    first = _run(suite, pdir, out, doubles, only="d1/*")
+    assert sorted({r["key"]["preset"] for r in first.ran}) == ["d1"] and len(first.ran) == 4
+    ds = read_results(out)
+    assert list(ds["preset"].values) == ["d1", "d2"]
+    status = ds["status"].values  # (preset, dataset, seed)
+    assert np.all(status[0] == "ok") and np.all(status[1] == "missing")
+    second = _run(suite, pdir, out, doubles, only="*/toy_control")
+    assert len(second.reused) == 4
+    assert [(r["key"]["preset"], r["key"]["dataset"]) for r in second.ran] == [
+        ("d2", "toy_control")
+    ] * 2
+    status = read_results(out)["status"].values
+    assert np.all(status[1, 1] == "ok") and np.all(status[1, 0] == "missing")
+    with pytest.raises(SpecError, match="matches no"):
+        _run(suite, pdir, out, doubles, only="zzz")
