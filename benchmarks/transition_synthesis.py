@@ -1,14 +1,21 @@
 """Walk → run transition synthesis with the mixed model (thesis Fig. 4.19).
 
-Trains the mixed multi-motion model on ``cmu_walk_run`` (class-aware normalisation,
-root-delta + class controls), seeds with the first 20 frames of a walking test
-sequence, switches the class control to running at ``--switch`` over ``--blend``
-frames, and writes
+Trains the mixed multi-motion model on ``cmu_walk_run`` (root-delta + class
+controls; per-class normalisation, or ``--normalisation global`` as the thesis's
+latent mixed model), seeds with the first 20 frames of a walking test sequence,
+switches the class control to running at ``--switch`` over ``--blend`` frames, and
+writes
 
 * ``docs/assets/transition_<tag>_strip.png`` — real walking then real running (top)
-  against the synthesised transition (bottom);
+  against the synthesised transition (bottom), each panel titled with its phase
+  (seed / walk / blend / run);
 * ``docs/assets/transition_<tag>.gif`` — the synthesised motion;
 * ``benchmarks/results/transition_<tag>.json`` — the controllability measure.
+
+The base is GP-NARX (``--base gp_narx``) or the latent RGP (``--base latent_rgp``);
+``--control-to-emission`` feeds the control (root delta + class) to the latent
+model's observation layer g as well as to its latent layer, the fix the thesis
+proposes for a class control that is too weak in the latent model.
 
 **Controllability.** The stride frequency (peak of the hip-flexion periodogram,
 ``lfemur.rx`` + ``rfemur.rx``, 0.3–3 Hz) of the synthesised motion after the blend,
@@ -19,13 +26,20 @@ Usage::
 
     python benchmarks/transition_synthesis.py --data ../shared/data --tag narx \
         --base gp_narx --base-config '{"lag_y": 20, "lag_u": 20, "gp": {"num_inducing": 80}}'
+    python benchmarks/transition_synthesis.py --tag latent --base latent_rgp \
+        --normalisation global --steps 600 --lr 0.01
+    python benchmarks/transition_synthesis.py --tag latent_obsctl --base latent_rgp \
+        --control-to-emission --normalisation global --steps 600 --lr 0.01
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +53,64 @@ from rgp_zoo.models.mixed import Config, controllability, stride_frequency, synt
 
 ROOT = Path(__file__).resolve().parents[1]
 
+BASE_CONFIGS = {
+    "gp_narx": {"lag_y": 20, "lag_u": 20, "gp": {"num_inducing": 80}},
+    # the configuration benchmarks/cmu_walk_latent.py trains well on CMU walking
+    # (analytic estimator, small initial noises), with D_h = 2 and M = 60; the
+    # recognition kind is pinned so the result does not follow the default
+    "latent_rgp": {
+        "latent_dim": 2, "lag_h": 20, "lag_y": 20, "lag_u": 20,
+        "subsequence_length": None,
+        "transition": {"num_inducing": 60, "estimator": "analytic"},
+        "emission": {"num_inducing": 60, "estimator": "analytic"},
+        "recognition": {"kind": "gru", "hidden": [200, 200]},
+        "encoder": {"hidden": [200, 200]},
+        "init_noise_h": 1e-3, "init_noise_y": 1e-2,
+    },
+}
+PHASE_COLOURS = {"seed": "0.4", "walk": "tab:green", "blend": "tab:orange",
+                 "run": "tab:purple"}
+
+
+def _phases(T: int, switch: int, blend: int, seed_length: int = 20) -> list[str]:
+    """Phase of each synthesised frame: the true seed, walk, blend, run."""
+    out = []
+    for t in range(T):
+        if t < seed_length:
+            out.append("seed")
+        elif t < switch:
+            out.append("walk")
+        elif t < switch + blend:
+            out.append("blend")
+        else:
+            out.append("run")
+    return out
+
+
+def _command(args: argparse.Namespace, defaults: argparse.Namespace) -> str:
+    """The command line that reproduces this run (options that differ from
+    their defaults, plus the tag and seed)."""
+    parts = ["python benchmarks/transition_synthesis.py"]
+    for k, v in vars(args).items():
+        if k == "data" or (v == getattr(defaults, k) and k not in ("tag", "seed")):
+            continue
+        flag = "--" + k.replace("_", "-")
+        if isinstance(v, bool):
+            parts.append(flag)
+        elif k == "base_config":
+            parts.append(f"{flag} '{v}'")
+        else:
+            parts.append(f"{flag} {v}")
+    return " ".join(parts)
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
 
 def _hip_channels(names: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(names.index(n) for n in ("lfemur.rx", "rfemur.rx"))
@@ -49,32 +121,55 @@ def main() -> None:  # noqa: D103
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--tag", default="narx")
     ap.add_argument("--base", default="gp_narx")
-    ap.add_argument("--base-config",
-                    default='{"lag_y": 20, "lag_u": 20, "gp": {"num_inducing": 80}}')
+    ap.add_argument("--base-config", default=None,
+                    help="the base's config as JSON (default: BASE_CONFIGS[base])")
+    ap.add_argument("--control-to-emission", action="store_true",
+                    help="latent_rgp: the control enters the observation layer too")
+    ap.add_argument("--normalisation", choices=("per_class", "global"),
+                    default="per_class")
     ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--lr", type=float, default=None,
+                    help="two stages, half the steps at LR and half at LR/4 "
+                    "(benchmarks/cmu_walk_latent.py); default: the staged GP-NARX "
+                    "schedule 0.05 / 0.02 (noise frozen) / 0.01")
     ap.add_argument("--switch", type=int, default=60)
     ap.add_argument("--blend", type=int, default=15)
     ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--paths", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    defaults = ap.parse_args([])
     rgp_zoo.enable_x64()
+    if args.base not in BASE_CONFIGS and args.base_config is None:
+        raise SystemExit(f"--base {args.base} needs --base-config")
+    base_config = (json.loads(args.base_config) if args.base_config is not None
+                   else dict(BASE_CONFIGS[args.base]))
+    if args.control_to_emission:
+        if args.base != "latent_rgp":
+            raise SystemExit("--control-to-emission is an option of --base latent_rgp")
+        base_config["control_to_emission"] = True
 
     ds = load_dataset("cmu_walk_run", data_dir=args.data)
-    norms_train = fit_normalisers(ds.train, "per_class", normalise_u=False)
+    norms_train = fit_normalisers(ds.train, args.normalisation, normalise_u=False)
     train = normalise_batch(ds.train, norms_train)
     by_class = {s.label: n for s, n in zip(ds.train, norms_train, strict=True)}
-    cfg = Config(base=args.base, base_config=json.loads(args.base_config),
-                 classes=("walk", "run"))
+    cfg = Config(base=args.base, base_config=base_config, classes=("walk", "run"))
     s = args.steps
-    tc = TrainConfig(stages=(
-        Stage(steps=s // 5, learning_rate=0.05),
-        Stage(steps=s // 5, learning_rate=0.02, freeze=("noise",)),
-        Stage(steps=s - 2 * (s // 5), learning_rate=0.01),
-    ))
+    if args.lr is None:
+        stages = (
+            Stage(steps=s // 5, learning_rate=0.05),
+            Stage(steps=s // 5, learning_rate=0.02, freeze=("noise",)),
+            Stage(steps=s - 2 * (s // 5), learning_rate=0.01),
+        )
+    else:
+        stages = (Stage(steps=s // 2, learning_rate=args.lr),
+                  Stage(steps=s - s // 2, learning_rate=args.lr / 4))
+    tc = TrainConfig(stages=stages)
+    load0 = os.getloadavg()[0]  # the machine is shared: context for fit_seconds
     t0 = time.perf_counter()
     fitted = get_architecture("mixed").fit(train, cfg, tc, seed=args.seed)
     fit_s = time.perf_counter() - t0
+    load1 = os.getloadavg()[0]
 
     walk_test = [x for x in ds.test if x.label == "walk"]
     run_all = [x for x in (*ds.train, *ds.test) if x.label == "run"]
@@ -100,9 +195,18 @@ def main() -> None:  # noqa: D103
     after = args.switch + args.blend
     f_gen_paths = [stride_frequency(p[after:], rate, hips) for p in pred.samples]
     f_gen_before = [stride_frequency(p[20:args.switch], rate, hips) for p in pred.samples]
+
+    def swing(y: np.ndarray) -> float:  # hip-flexion amplitude: sd over time, degrees
+        return float(np.mean(np.std(y[:, list(hips)], axis=0)))
+
     result = {
-        "base": args.base, "base_config": json.loads(args.base_config),
-        "steps": args.steps, "fit_seconds": round(fit_s, 1),
+        "base": args.base, "base_config": base_config,
+        "control_to_emission": bool(base_config.get("control_to_emission", False)),
+        "normalisation": args.normalisation, "seed": args.seed,
+        "steps": args.steps, "lr": args.lr, "fit_seconds": round(fit_s, 1),
+        "compile_seconds": round(float(fitted.compile_seconds), 1),
+        "load_average_1min_before_after_fit": [round(load0, 1), round(load1, 1)],
+        "final_elbo_per_obs": round(float(fitted.final_elbo_per_obs), 4),
         "synthesis_seconds": round(pred_s, 2), "switch": args.switch,
         "blend": args.blend, "horizon": args.horizon, "paths": args.paths,
         "stride_hz_real_walk": round(f_walk, 3), "stride_hz_real_run": round(f_run, 3),
@@ -110,9 +214,18 @@ def main() -> None:  # noqa: D103
         "stride_hz_generated_after_blend_median": round(float(np.median(f_gen_paths)), 3),
         "controllability_median": round(
             controllability(float(np.median(f_gen_paths)), f_walk, f_run), 3),
-        "command": "python benchmarks/transition_synthesis.py " + " ".join(
-            f"--{k.replace('_', '-')} '{v}'" if k == "base_config" else f"--{k.replace('_', '-')} {v}"
-            for k, v in vars(args).items() if k != "data"),
+        # a stride frequency means little without a stride: the hip swing beside it
+        "hip_flexion_sd_deg_real_walk": round(
+            float(np.mean([swing(x.y) for x in walk_test])), 2),
+        "hip_flexion_sd_deg_real_run": round(
+            float(np.mean([swing(x.y) for x in run_all])), 2),
+        "hip_flexion_sd_deg_generated_after_blend_median": round(
+            float(np.median([swing(p[after:]) for p in pred.samples])), 2),
+        "stride_hz_generated_after_blend_iqr": [
+            round(float(q), 3) for q in np.percentile(f_gen_paths, [25, 75])],
+        "command": _command(args, defaults),
+        "commit": _commit(),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     out = ROOT / "benchmarks" / "results" / f"transition_{args.tag}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -123,12 +236,25 @@ def main() -> None:  # noqa: D103
     skel = ds.skeleton
     real = np.concatenate([seed_raw.y[: args.switch], *[r.y for r in run_all]])[:T]
     assets = ROOT / "docs" / "assets"
+    phases = _phases(T, args.switch, args.blend)
+    real_phases = ["seed" if t < 20 else ("walk" if t < args.switch else "run")
+                   for t in range(T)]
+    # frames: seed, walk, every few frames across the blend, then the run
+    frames = sorted({0, 19, 40, args.switch - 1, args.switch + args.blend // 3,
+                     args.switch + 2 * args.blend // 3, after, after + 40, after + 90,
+                     T - 1})
+    ctl = " + obs-layer control" if result["control_to_emission"] else ""
     frame_strip(assets / f"transition_{args.tag}_strip.png", skel,
                 skel.forward_kinematics(real), skel.forward_kinematics(path),
-                n_frames=10, frame_rate=rate,
-                labels=("real: walk, run", f"synthesised ({args.tag})"))
+                frame_rate=rate, frames=[f for f in frames if 0 <= f < T],
+                labels=(f"real: walk test seq. {seed_raw.name} to frame {args.switch}, "
+                        "then the real running sequences (no blend)",
+                        f"synthesised, {args.base}{ctl}: seeded with 20 real walk "
+                        f"frames, class control walk to run blended over frames "
+                        f"{args.switch}-{after - 1} (one sample path)"),
+                notes=(real_phases, phases), note_colours=PHASE_COLOURS)
     animate_gif(assets / f"transition_{args.tag}.gif", skel, skel.forward_kinematics(path),
-                fps=rate, title=f"walk -> run ({args.tag})")
+                fps=rate, title=f"walk -> run ({args.base}{ctl})", notes=phases)
 
 
 if __name__ == "__main__":
