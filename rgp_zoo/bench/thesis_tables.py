@@ -67,7 +67,7 @@ TABLE_4_2 = (
     ("latent V3", ("latent_v3", "latent_v3_hd2", "latent_v3_hd3")),
 )
 #: baseline rows after the variants (no thesis numbers)
-BASELINES = ("zero_velocity", "linear_ar", "gru")
+BASELINES = ("zero_velocity", "linear_ar_mocap", "gru_mocap")
 _HD_ONLY = {p for _, ps in TABLE_4_2 for p in ps[1:]}
 _RUN_NOTE = (
     "Run columns are not like-for-like with the thesis: the shared "
