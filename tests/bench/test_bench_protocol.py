@@ -94,9 +94,22 @@ def test_real_baselines_run_through_the_harness(tmp_path) -> None:  # noqa: ANN0
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_quick_suite_from_the_command_line(tmp_path) -> None:  # noqa: ANN001
+    # the GP-NARX part of the README's main command (the latent, state-space and
+    # GRU presets compile for minutes; the README check runs the whole suite)
     out = tmp_path / "quick"
-    res = run_cli("run", "--suite", "quick", "--out", str(out), timeout=400)
+    res = run_cli(
+        "run", "--suite", "quick", "--out", str(out), "--only", "narx_*", timeout=400
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     assert "dataset sine" in res.stdout and "narx_toy" in res.stdout
     ds = read_results(out)
-    assert set(ds["status"].values.ravel()) <= {"ok", "skipped"}
+    presets = [str(p) for p in ds["preset"].values]
+    datasets = [str(d) for d in ds["dataset"].values]
+    assert set(presets) == set(load_suite("quick").presets)  # the whole suite
+    ran = set(load_suite("quick").restrict("narx_*").pairs())
+    for pi, p in enumerate(presets):
+        for di, d in enumerate(datasets):
+            statuses = set(ds["status"].values[pi, di])
+            # the rest is "missing": not run (--only) or outside the suite's grids
+            assert statuses <= ({"ok", "skipped"} if (p, d) in ran else {"missing"}), (
+                p, d, statuses)
