@@ -4,8 +4,21 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpyro
+from numpyro.distributions import constraints
 
-__all__ = ["gaussian_expected_log_lik"]
+__all__ = ["gaussian_expected_log_lik", "noise_variance"]
+
+
+def noise_variance(name: str, size: int, init: float, min_noise: float) -> jax.Array:
+    """A positive noise-variance param ``(size,)`` plus the floor ``min_noise``.
+
+    The param site ``name`` holds σ² − floor (initialised to ``init``); every
+    Gaussian likelihood of the zoo declares its noise through this.
+    """
+    return numpyro.param(
+        name, jnp.full((size,), init), constraint=constraints.positive
+    ) + min_noise
 
 
 def gaussian_expected_log_lik(

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
-from numpyro.distributions import Normal, constraints
+from numpyro.distributions import Normal
 
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_dataset
@@ -46,7 +46,7 @@ from rgp_zoo.gp.layer import (
     sparse_gp_guide,
     sparse_gp_model,
 )
-from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik
+from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
 from rgp_zoo.models.base import ConfigError, FittedModel, IncompatibleDataError
@@ -154,9 +154,7 @@ class GPNARX(SVIArchitecture):
             # analytic estimator then costs O(M²B + P·M³), not O(P·M²·B))
             f_mean, f_var_sum = sparse_gp_model(X, d_out=P, config=config.gp,
                                                 summed_var=True)
-        noise = numpyro.param(
-            "noise", jnp.full((P,), config.init_noise), constraint=constraints.positive
-        ) + config.min_noise
+        noise = noise_variance("noise", P, config.init_noise, config.min_noise)
         with numpyro.handlers.scale(scale=n_total / B):
             if config.gp.estimator == "analytic":
                 # Σ_{t,p} E_q(f) log N(y|f,σ²) = Σ log N(y|μ,σ²) − Σ_p Σ_t v_tp / 2σ_p²

@@ -66,7 +66,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 from numpyro import handlers
-from numpyro.distributions import Normal, constraints
+from numpyro.distributions import Normal
 
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
@@ -78,6 +78,7 @@ from rgp_zoo.gp.layer import (
     sparse_gp_guide,
     sparse_gp_model,
 )
+from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.gp.linalg import solve_upper
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window
@@ -381,23 +382,9 @@ class GPSSM(SVIArchitecture):
                 jnp.concatenate([x0, u[:, 0]], -1), D, config.gp
             )
         alpha = jnp.broadcast_to(_alpha(post, u_f), (B,) + u_f.shape)
-        noise_x = (
-            numpyro.param(
-                "noise_x",
-                jnp.full((D,), config.init_noise_x),
-                constraint=constraints.positive,
-            )
-            + config.min_noise
-        )
+        noise_x = noise_variance("noise_x", D, config.init_noise_x, config.min_noise)
         xs = _rollout(post, alpha, noise_x, x0, u[:, :-1], eps)
-        noise_y = (
-            numpyro.param(
-                "noise_y",
-                jnp.full((P,), config.init_noise_y),
-                constraint=constraints.positive,
-            )
-            + config.min_noise
-        )
+        noise_y = noise_variance("noise_y", P, config.init_noise_y, config.min_noise)
         with handlers.scale(scale=sub):
             numpyro.sample(
                 "y",

@@ -124,7 +124,7 @@ from rgp_zoo.gp.layer import (
     sparse_gp_guide,
     sparse_gp_model,
 )
-from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik
+from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window, control_windows
 from rgp_zoo.models.base import (
@@ -510,13 +510,8 @@ class LatentRGP(SVIArchitecture):
                     f_mean, f_var = sparse_gp_model(
                         X.reshape(B * T, -1), d_out=D, config=config.transition
                     )
-                noise_h = (
-                    numpyro.param(
-                        "noise_h",
-                        jnp.full((D,), config.init_noise_h),
-                        constraint=constraints.positive,
-                    )
-                    + config.min_noise
+                noise_h = noise_variance(
+                    "noise_h", D, config.init_noise_h, config.min_noise
                 )
                 ell_h = gaussian_expected_log_lik(
                     h[:, L:].reshape(B * T, D).T, f_mean, f_var, noise_h[:, None]
@@ -537,14 +532,7 @@ class LatentRGP(SVIArchitecture):
             g_mean, g_var = sparse_gp_model(
                 Xg.reshape(B * T, -1), d_out=P, config=config.emission
             )
-        noise_y = (
-            numpyro.param(
-                "noise_y",
-                jnp.full((P,), config.init_noise_y),
-                constraint=constraints.positive,
-            )
-            + config.min_noise
-        )
+        noise_y = noise_variance("noise_y", P, config.init_noise_y, config.min_noise)
         ell_y = gaussian_expected_log_lik(
             y[:, C:].reshape(B * T, P).T, g_mean, g_var, noise_y[:, None]
         )
