@@ -23,7 +23,8 @@ then separates the usual suspects:
 * **a fix, cross-validated** — a spread factor ``c`` (paths rescaled about their
   mean, ``ŷ + c (y_s − ŷ)``) fitted by leave-one-sequence-out on the *training*
   sequences (fit on three, free-simulate the fourth) to give 90 % coverage there,
-  then applied unchanged to the test sequences.
+  then applied unchanged to the test sequences (``rgp_zoo.metrics.recalibration``;
+  ``Prediction.with_spread(c)`` applies it to any forecast).
 
 Writes ``benchmarks/results/calibration_study.json`` and ``docs/calibration.md``.
 
@@ -49,7 +50,6 @@ DOC = ROOT / "docs" / "calibration.md"
 LEVELS = (0.5, 0.8, 0.9, 0.95)
 HORIZON_BINS = ((1, 10), (11, 30), (31, 100), (101, 10**6))
 SAMPLERS = ("path u", "step u", "mean u")
-C_GRID = np.round(np.arange(0.5, 6.01, 0.05), 2)
 
 
 def coverage(samples: np.ndarray, truth: np.ndarray, level: float = 0.9) -> float:
@@ -57,12 +57,6 @@ def coverage(samples: np.ndarray, truth: np.ndarray, level: float = 0.9) -> floa
     from rgp_zoo.metrics.calibration import interval_coverage
 
     return interval_coverage(samples, truth, (level,))[level]
-
-
-def scaled(samples: np.ndarray, c: float) -> np.ndarray:
-    """Paths rescaled about their mean by ``c`` ``(S, T, D)``."""
-    mean = samples.mean(axis=0, keepdims=True)
-    return mean + c * (samples - mean)
 
 
 def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray:  # noqa: ANN001
@@ -157,6 +151,7 @@ def spread_factor(arch, preset, train, seed: int, num_paths: int) -> tuple[float
     """Leave-one-training-sequence-out spread factor giving 90 % coverage."""
     from rgp_zoo.bench.protocol import honest_normaliser
     from rgp_zoo.data import SequenceBatch
+    from rgp_zoo.metrics.recalibration import fit_spread_factor
 
     p = preset.protocol
     held: list[tuple[np.ndarray, np.ndarray]] = []
@@ -169,9 +164,7 @@ def spread_factor(arch, preset, train, seed: int, num_paths: int) -> tuple[float
         truth = seq.y[20:]
         held.append((sim, truth))
         folds.append({"held_out": seq.name, "coverage_90": coverage(sim, truth)})
-    pooled = [np.mean([coverage(scaled(s, c), t) for s, t in held]) for c in C_GRID]
-    c = float(C_GRID[int(np.argmin(np.abs(np.asarray(pooled) - 0.9)))])
-    return c, folds
+    return fit_spread_factor(held, level=0.9), folds
 
 
 def study(dataset: str, preset_name: str, data_dir: str, seed: int, num_paths: int) -> dict:
@@ -181,6 +174,7 @@ def study(dataset: str, preset_name: str, data_dir: str, seed: int, num_paths: i
     from rgp_zoo.data.normalise import fit_normalisers
     from rgp_zoo.data.registry import load_dataset
     from rgp_zoo.metrics.calibration import calibration_error, interval_coverage
+    from rgp_zoo.metrics.recalibration import rescale_spread
     from rgp_zoo.models import get_architecture
 
     preset = load_preset(preset_name)
@@ -206,7 +200,7 @@ def study(dataset: str, preset_name: str, data_dir: str, seed: int, num_paths: i
         truth = seq.y[20:]
         sims = {s: simulate(fitted, seq, s, num_paths, seed + 1 + i) for s in SAMPLERS}
         cov = interval_coverage(sims["path u"], truth, LEVELS)
-        cov_c = interval_coverage(scaled(sims["path u"], c), truth, LEVELS)
+        cov_c = interval_coverage(rescale_spread(sims["path u"], c), truth, LEVELS)
         seq_own = own[i].transform(raw)
         sim_own = simulate(fitted, seq_own, "path u", num_paths, seed + 1 + i)
         rows.append({

@@ -81,6 +81,15 @@ class Prediction:
             self, samples=self.normaliser.inverse_y(self.samples), normaliser=None
         )
 
+    def with_spread(self, factor: float) -> Prediction:
+        """Paths rescaled about their mean by ``factor`` (seed frames unchanged).
+
+        See :mod:`rgp_zoo.metrics.recalibration` for choosing the factor.
+        """
+        from rgp_zoo.metrics.recalibration import rescale_spread
+
+        return replace(self, samples=rescale_spread(self.samples, factor))
+
     def with_normaliser(self, normaliser: Normaliser | None) -> Prediction:
         """Attach the normaliser that maps these samples to original units."""
         return replace(self, normaliser=normaliser)
