@@ -41,7 +41,7 @@ import jax.numpy as jnp
 from rgp_zoo.gp.inducing import InducingPosterior
 from rgp_zoo.gp.linalg import solve_lower, solve_upper
 
-__all__ = ["conditional", "conditional_from_q", "projection"]
+__all__ = ["conditional", "conditional_from_q", "projection", "summed_moments"]
 
 
 def projection(Lz: jax.Array, Kzx: jax.Array, whiten: bool) -> tuple[jax.Array, jax.Array]:
@@ -127,21 +127,44 @@ def _conditional_summed(
 ) -> tuple[jax.Array, jax.Array]:
     """``mean (P, N)`` and ``Σ_n var (P,)``; the algebra is in the module docstring."""
     A = solve_lower(Lz, Kzx)  # (Pk, M, N)
-    P, M = q_loc.shape
-    shared = A.shape[0] == 1
     if whiten:
-        coeff = q_loc
-    elif shared:  # Bᵀ m = Aᵀ L_z⁻¹ m
+        return summed_moments(A, Kxx, q_loc, q_cov_factor, q_cov_diag)
+    if A.shape[0] == 1:  # Bᵀ m = Aᵀ L_z⁻¹ m
         coeff = solve_lower(Lz[0], q_loc.T).T
     else:
         coeff = solve_lower(Lz, q_loc[..., None])[..., 0]
+    return summed_moments(A, Kxx, coeff, q_cov_factor, q_cov_diag, Lz=Lz)
+
+
+def summed_moments(
+    A: jax.Array, Kxx: jax.Array, coeff: jax.Array, q_cov_factor: jax.Array | None,
+    q_cov_diag: jax.Array | None, *, Lz: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """``mean (P, N)`` and ``Σ_n var (P,)`` from the projection ``A = L_z⁻¹ K_zx``.
+
+    Args:
+        A: ``(Pk, M, N)``.
+        Kxx: ``(Pk, N)`` marginal prior variances.
+        coeff: ``(P, M)``: q's mean when whitened, ``L_z⁻¹ m`` otherwise.
+        q_cov_factor, q_cov_diag: q(u)'s covariance (``(P, M, K)``, ``(P, M)``).
+        Lz: ``None`` when whitened (``H = G``); else ``(Pk, M, M)`` for
+            ``H = L_z⁻ᵀ G L_z⁻¹``.
+
+    With ``Lz=None`` there is no factorisation or solve here, so the function can
+    be ``vmap``-ed over independent layers without batched LAPACK calls.
+    """
+    P = coeff.shape[0]
+    shared = A.shape[0] == 1
     mean = _project(coeff, A, "pm,mn->pn", "pm,pmn->pn")
     base = jnp.sum(Kxx, axis=-1) - jnp.sum(A * A, axis=(-2, -1))  # (Pk,), tr G
     var_sum = jnp.broadcast_to(base, (P,))
     if q_cov_factor is None and q_cov_diag is None:
         return mean, var_sum
+    if Lz is None and q_cov_factor is None:  # diag(H) = Σ_n A², no (M, M) product
+        h = jnp.sum(A * A, axis=-1)  # (Pk, M)
+        return mean, var_sum + jnp.sum(q_cov_diag * (h[0] if shared else h), axis=-1)
     G = jnp.einsum("kmn,kln->kml", A, A)  # (Pk, M, M)
-    H = G if whiten else solve_upper(Lz, jnp.swapaxes(solve_upper(Lz, G), -1, -2))
+    H = G if Lz is None else solve_upper(Lz, jnp.swapaxes(solve_upper(Lz, G), -1, -2))
     if q_cov_factor is not None:
         HF = _project(q_cov_factor, H, "pmk,lm->plk", "pmk,plm->plk")
         var_sum = var_sum + jnp.sum(q_cov_factor * HF, axis=(-2, -1))

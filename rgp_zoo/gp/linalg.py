@@ -10,7 +10,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.linalg import solve_triangular
 
-__all__ = ["CholeskyError", "add_jitter", "cholesky", "solve_lower", "solve_upper"]
+__all__ = [
+    "CholeskyError",
+    "add_jitter",
+    "cholesky",
+    "inverse_cholesky",
+    "solve_lower",
+    "solve_upper",
+]
 
 
 class CholeskyError(np.linalg.LinAlgError):
@@ -57,3 +64,44 @@ def solve_lower(L: jax.Array, B: jax.Array) -> jax.Array:
 def solve_upper(L: jax.Array, B: jax.Array) -> jax.Array:
     """``L⁻ᵀ B`` for lower-triangular ``L`` (i.e. a solve with the upper ``Lᵀ``)."""
     return solve_triangular(jnp.swapaxes(L, -1, -2), B, lower=False)
+
+
+def _tril_half_diag(X: jax.Array) -> jax.Array:
+    """Φ(X): the lower triangle of ``X (n, n)`` with its diagonal halved."""
+    return jnp.tril(X) - 0.5 * jnp.diag(jnp.diagonal(X))
+
+
+@jax.custom_vjp
+def _inverse_factor(K: jax.Array) -> jax.Array:
+    L = jnp.linalg.cholesky(K)
+    return solve_triangular(L, jnp.eye(K.shape[-1], dtype=K.dtype), lower=True)
+
+
+def _inverse_factor_fwd(K: jax.Array) -> tuple[jax.Array, jax.Array]:
+    Li = _inverse_factor(K)
+    return Li, Li
+
+
+def _inverse_factor_bwd(Li: jax.Array, C: jax.Array) -> tuple[jax.Array]:
+    # dLi = −Φ(Li dK Liᵀ) Li, so K̄ = −Liᵀ Φ(C Liᵀ) Li (symmetrised, as K is)
+    Kbar = -Li.T @ _tril_half_diag(C @ Li.T) @ Li
+    return (0.5 * (Kbar + Kbar.T),)
+
+
+_inverse_factor.defvjp(_inverse_factor_fwd, _inverse_factor_bwd)
+
+
+def inverse_cholesky(K: jax.Array, jitter: float = 1e-6) -> jax.Array:
+    """``L⁻¹ (n, n)`` for the jittered Cholesky factor ``L`` of one ``K (n, n)``.
+
+    Two LAPACK calls forward (the factorisation, one triangular solve against the
+    identity) and none backward: the reverse pass is three matrix products,
+    ``K̄ = −L⁻ᵀ Φ(C L⁻ᵀ) L⁻¹`` for the cotangent ``C`` of ``L⁻¹``, where Φ keeps
+    the lower triangle with the diagonal halved. ``L⁻¹ K_zx`` is then a matrix
+    product that ``vmap`` batches without batched LAPACK calls (which can hang
+    jaxlib 0.10 on CPU). Jitter as in :func:`cholesky` (traced: used once).
+    """
+    if isinstance(K, jax.core.Tracer):
+        return _inverse_factor(add_jitter(K, jitter))
+    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
+    return solve_triangular(cholesky(K, jitter), eye, lower=True)  # escalates

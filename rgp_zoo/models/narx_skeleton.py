@@ -46,15 +46,18 @@ window holds its parent's value *predicted at that step* — the cascade down th
 skeleton tree; the control ``u`` is the test sequence's (the true root delta).
 
 Cost per SVI step: :math:`\sum_j O(M B D^j_{in} + M^2 B + M^3 + P_j M B)` for J
-joints (29 for CMU), with J Cholesky factorisations of ``K_zz``; a rollout step
-costs :math:`O(S \sum_j M (D^j_{in} + P_j))`. The joints are a Python loop, so
-the jitted SVI step holds J layers; at the thesis sizes (M = 100, L = 20, 328
-windows) the ELBO and its gradient compiled in 6–7 s wall (8 s CPU) on the 2
-shared CPU cores, V1 and V3 alike. Batching
-joints of equal shapes with ``vmap`` was tried and dropped: jaxlib 0.10's batched
-LAPACK triangular solve runs its batch on XLA's intra-op pool from inside that
-pool and deadlocked the step on 2 cores; ``lax.map`` avoids that but made each
-step ~30× slower and did not compile faster.
+joints (29 for CMU); a rollout step costs :math:`O(S \sum_j M (D^j_{in} + P_j))`.
+With the analytic estimator (the default) the joints with equal output counts
+(CMU: 1, 2, 3 and 6 dofs) are one stack of layers
+(:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`): kernels and moments are
+batched, and each joint keeps one Cholesky and one triangular solve (batched
+LAPACK calls can hang jaxlib 0.10 on CPU; the solve's reverse pass is three
+matrix products, :func:`rgp_zoo.gp.linalg.inverse_cholesky`). At the thesis
+sizes (M = 100, L = 20, 328 windows, full batch, float64, quiet 2-core machine,
+``OPENBLAS_NUM_THREADS=1``) a step went from 129 to 95 ms for V1 and from 156 to
+141 ms for V3 (median of 30), compile ≈ 20 s; the step is about 1 GFLOP of
+``(G, 100, 328)`` products that run at ~10 GFLOP/s. The ``sampled_u`` estimator
+keeps one GP-NARX layer per joint (a Python loop).
 
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,
@@ -82,7 +85,13 @@ import numpyro
 
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
-from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.gp.layer import (
+    SparseGPConfig,
+    layer_posterior,
+    stackable,
+    stacked_sparse_gp_model,
+)
+from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
@@ -471,11 +480,42 @@ class SkeletonNARX(SVIArchitecture):
         return init
 
     def model(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
-        """Sum of per-joint GP-NARX models, one ``scope("joint/<joint>")`` each."""
+        """Sum of per-joint GP-NARX models, one ``scope("joint/<joint>")`` each.
+
+        With the analytic estimator (and a whitened, shared-kernel layer) the joints
+        with equal output counts are evaluated as one stack
+        (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`): the same sites and the
+        same ELBO, in a few large operations instead of ~1 000 small ones per joint.
+        """
         jc = _joint_config(config)
-        for joint in _joint_names(batch):
-            with numpyro.handlers.scope(prefix=f"joint/{joint}"):
-                _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
+        joints = _joint_names(batch)
+        if not stackable(config.gp):
+            for joint in joints:
+                with numpyro.handlers.scope(prefix=f"joint/{joint}"):
+                    _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
+            return
+        groups: dict[int, list[str]] = {}
+        for joint in joints:
+            groups.setdefault(batch[f"Y/{joint}"].shape[-1], []).append(joint)
+        for P, members in groups.items():
+            mean, var_sum = stacked_sparse_gp_model(
+                [batch[f"X/{j}"] for j in members],
+                [f"joint/{j}/f" for j in members], d_out=P, config=config.gp,
+            )  # (G, P, B), (G, P)
+            noise = []
+            for j in members:
+                with numpyro.handlers.scope(prefix=f"joint/{j}"):
+                    noise.append(noise_variance(
+                        "noise", P, config.init_noise, config.min_noise
+                    ))
+            noise = jnp.stack(noise)  # (G, P)
+            Y = jnp.stack([batch[f"Y/{j}"].T for j in members])  # (G, P, B)
+            B = Y.shape[-1]
+            ell = gaussian_expected_log_lik(Y, mean, 0.0, noise[..., None])
+            with numpyro.handlers.scale(scale=n_total / B):
+                numpyro.factor(
+                    f"joints_p{P}/ell", jnp.sum(ell) - 0.5 * jnp.sum(var_sum / noise)
+                )
 
     def guide(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
         """Per-joint q(u) (and q of the hyperparameters when variational)."""
