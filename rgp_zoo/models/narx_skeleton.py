@@ -373,6 +373,14 @@ def _joint_names(batch: Mapping[str, Any]) -> list[str]:
     return [k[2:] for k in batch if k.startswith("X/")]
 
 
+def _joint_groups(batch: Mapping[str, Any]) -> dict[int, list[str]]:
+    """Joints by output count ``P_j``, in order of first appearance (stacked model)."""
+    groups: dict[int, list[str]] = {}
+    for joint in _joint_names(batch):
+        groups.setdefault(batch[f"Y/{joint}"].shape[-1], []).append(joint)
+    return groups
+
+
 def _joint_batch(batch: Mapping[str, Any], joint: str) -> dict[str, Any]:
     return {"X": batch[f"X/{joint}"], "Y": batch[f"Y/{joint}"]}
 
@@ -488,16 +496,12 @@ class SkeletonNARX(SVIArchitecture):
         same ELBO, in a few large operations instead of ~1 000 small ones per joint.
         """
         jc = _joint_config(config)
-        joints = _joint_names(batch)
         if not stackable(config.gp):
-            for joint in joints:
+            for joint in _joint_names(batch):
                 with numpyro.handlers.scope(prefix=f"joint/{joint}"):
                     _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
             return
-        groups: dict[int, list[str]] = {}
-        for joint in joints:
-            groups.setdefault(batch[f"Y/{joint}"].shape[-1], []).append(joint)
-        for P, members in groups.items():
+        for P, members in _joint_groups(batch).items():
             mean, var_sum = stacked_sparse_gp_model(
                 [batch[f"X/{j}"] for j in members],
                 [f"joint/{j}/f" for j in members], d_out=P, config=config.gp,
@@ -520,7 +524,10 @@ class SkeletonNARX(SVIArchitecture):
     def guide(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
         """Per-joint q(u) (and q of the hyperparameters when variational)."""
         jc = _joint_config(config)
-        for joint in _joint_names(batch):
+        joints = _joint_names(batch)
+        if stackable(config.gp):  # the model's order of sites
+            joints = [j for members in _joint_groups(batch).values() for j in members]
+        for joint in joints:
             with numpyro.handlers.scope(prefix=f"joint/{joint}"):
                 _NARX.guide(_joint_batch(batch, joint), config=jc, n_total=n_total)
 

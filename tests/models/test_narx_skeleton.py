@@ -248,6 +248,45 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
     np.testing.assert_allclose(float(total), parts, rtol=1e-12)  # analytic: exact
 
 
+@pytest.mark.parametrize("estimator", ["analytic", "sampled_u"])
+def test_joints_of_mixed_sizes_train_stacked_or_looped_with_one_elbo(estimator):
+    """Joints of 2, 1 and 2 dofs: the stacked (analytic) model's ELBO is the
+    per-joint GP-NARX sum, and model and guide declare their sites in one order
+    (no mean-field warning)."""
+    import warnings
+
+    rng = np.random.default_rng(0)
+    names = ("a.x", "a.y", "b.x", "c.x", "c.y")
+    t = np.arange(40)[:, None] * 0.3
+    train = SequenceBatch([
+        Sequence(np.sin(t + rng.normal(size=5)), None, name=f"s{i}", y_names=names)
+        for i in range(2)
+    ])
+    gp = SparseGPConfig(num_inducing=5, q_family="mean_field", estimator=estimator)
+    cfg = Config(lag_y=2, lag_u=0, coupling="independent", hierarchy="chain", gp=gp)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fitted = ARCH.fit(train, cfg, SHORT, seed=0)
+    data = ARCH.training_data(train, cfg)
+    n = data["Y/a"].shape[0]
+    key = jax.random.PRNGKey(0)
+    elbo = TraceMeanField_ELBO()
+    total = elbo.loss(key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg,
+                      n_total=n)
+    ncfg = NARX.Config(lag_y=2, lag_u=0, gp=gp)
+    parts = 0.0
+    for joint in ("a", "b", "c"):
+        pre = f"joint/{joint}/"
+        params = {k[len(pre):]: v for k, v in fitted.params.items() if k.startswith(pre)}
+        batch = {"X": data[f"X/{joint}"], "Y": data[f"Y/{joint}"]}
+        parts += float(elbo.loss(key, params, NARX.model, NARX.guide, batch,
+                                 config=ncfg, n_total=n))
+    if estimator == "analytic":
+        np.testing.assert_allclose(float(total), parts, rtol=1e-12)
+    else:  # one u draw per joint: the keys differ from separate models'
+        assert np.isfinite(float(total))
+
+
 # ----------------------------------------------------------------------------------
 # prediction: the cascade
 # ----------------------------------------------------------------------------------
