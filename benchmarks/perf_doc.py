@@ -331,6 +331,27 @@ def render(report: dict) -> str:
             "",
         ]
 
+    sk = report.get("skeleton", {})
+    if sk.get("rows"):
+        from perf_skeleton import skeleton_table  # noqa: PLC0415
+
+        sz = sk.get("sizes", {})
+        lines += [
+            "## Skeleton GP-NARX (thesis V1, V3)",
+            "",
+            f"{sz.get('joints')} joint layers ({sz.get('d_y')} channels in joints of "
+            f"6, 3, 2 and 1 dofs as in the CMU skeleton), lags {sz.get('lags')}, M = "
+            f"{sz.get('m')}, mean-field q(u), analytic estimator, full batch of "
+            f"{sz.get('windows')} windows, float64; load {sk.get('load', '?')}. "
+            "*stacked* is the default (joints of equal output count evaluated as one "
+            "stack of layers); *looped* is the same model as a Python loop of "
+            "per-joint layers, timed in the same process on the same data; the ELBOs "
+            "at the initial parameters agree to the relative difference shown.",
+            "",
+            skeleton_table(sk["rows"]),
+            "",
+        ]
+
     pr = report.get("peer", {})
     lines += ["## Peer: GPJax", ""]
     if pr.get("status") == "ok":

@@ -71,6 +71,7 @@ PARTS = (
     "scaling",
     "precision",
     "latent",
+    "skeleton",
     "peer",
 )
 N_WINDOWS = 5000
@@ -901,6 +902,16 @@ def _latent_worker(task: dict) -> dict:
 WORKERS["latent"] = _latent_worker
 
 
+def _skeleton_worker(task: dict) -> dict:
+    from perf_skeleton import measure  # noqa: PLC0415 - beside this file
+
+    _set_precision("f64")
+    return {"rows": measure(task["reps"])}
+
+
+WORKERS["skeleton"] = _skeleton_worker
+
+
 # ------------------------------------------------------------------ orchestration
 
 
@@ -1295,6 +1306,21 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             print(f"\nlatent: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
+
+    if "skeleton" not in skip:
+        r = run_worker("skeleton", {"reps": 10 if mode == "quick" else 30}, 900, env)
+        report["skeleton"] = r.get("result", r)
+        if r["status"] == "ok":
+            from perf_skeleton import SIZES, skeleton_table  # noqa: PLC0415
+
+            report["skeleton"]["sizes"] = SIZES
+            report["skeleton"]["load"] = load_average()
+            print(
+                f"\nskeleton GP-NARX at thesis sizes ({SIZES}), float64:\n"
+                + skeleton_table(report["skeleton"]["rows"])
+            )
+        else:
+            print(f"\nskeleton: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
 
     if "peer" not in skip:
         try:

@@ -1,0 +1,168 @@
+"""Milliseconds per SVI step of the skeleton GP-NARX (thesis V1/V3): stacked vs looped.
+
+The fully observed thesis variants are 29 GP-NARX layers, one per CMU joint.
+``SkeletonNARX.model`` evaluates the joints with equal output counts as one stack
+(:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`); the reference here is the same
+model written as a Python loop of per-joint GP-NARX layers (what the stack
+replaced, and what the ``sampled_u`` estimator still runs). Both steps are built
+by :func:`rgp_zoo.infer.fit.prepare_svi` and timed in this process on the same
+data and parameters; their ELBOs at the initial parameters must agree to 1e-10
+(relative), so the comparison is of one computation.
+
+Thesis sizes: 62 channels in 29 joints of 6 (root), 3 (ten joints), 2 (eight) and
+1 (ten) dofs as in the CMU skeleton, a chain hierarchy, lags 20, M = 100, mean-field
+q(u), analytic estimator, full batch of 328 windows (CMU walk's four training
+sequences), float64. Data are synthetic smooth sequences of those shapes.
+
+    python benchmarks/perf_skeleton.py [--reps 30]
+
+``benchmarks/perf_svi.py`` runs :func:`measure` as its ``skeleton`` part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import numpy as np
+
+#: dofs per joint, CMU order of sizes: 1 joint of 6, 10 of 3, 8 of 2, 10 of 1
+JOINT_DOFS = (6,) + (3,) * 10 + (2,) * 8 + (1,) * 10
+LAG, M, WINDOWS_PER_SEQ, N_SEQ = 20, 100, 82, 4  # 4 x 82 = 328 windows
+SIZES = {"joints": len(JOINT_DOFS), "d_y": sum(JOINT_DOFS), "lags": LAG, "m": M,
+         "windows": WINDOWS_PER_SEQ * N_SEQ}
+
+
+def _data():  # noqa: ANN202
+    from rgp_zoo.data import Sequence, SequenceBatch
+
+    names = tuple(
+        f"j{j:02d}.d{k}" for j, dofs in enumerate(JOINT_DOFS) for k in range(dofs)
+    )
+    rng = np.random.default_rng(0)
+    T = WINDOWS_PER_SEQ + LAG
+    t = np.arange(T)[:, None]
+    seqs = []
+    for i in range(N_SEQ):
+        freq = rng.uniform(0.02, 0.1, size=(1, len(names) + 6))
+        x = np.sin(2 * np.pi * freq * t + rng.uniform(0, 6.3, size=freq.shape))
+        x = x + 0.05 * rng.standard_normal(x.shape)
+        seqs.append(Sequence(x[:, : len(names)], x[:, len(names):], name=f"s{i}",
+                             y_names=names))
+    return SequenceBatch(seqs)
+
+
+def _looped():  # noqa: ANN202
+    """The reference: the skeleton model as a Python loop of per-joint layers."""
+    import numpyro
+
+    from rgp_zoo.models import narx_skeleton as sk
+
+    class LoopedSkeleton(sk.SkeletonNARX):
+        def model(self, batch, *, config, n_total):  # noqa: ANN001, ANN202, D102
+            jc = sk._joint_config(config)
+            for joint in sk._joint_names(batch):
+                with numpyro.handlers.scope(prefix=f"joint/{joint}"):
+                    sk._NARX.model(sk._joint_batch(batch, joint), config=jc,
+                                   n_total=n_total)
+
+        def guide(self, batch, *, config, n_total):  # noqa: ANN001, ANN202, D102
+            jc = sk._joint_config(config)
+            for joint in sk._joint_names(batch):
+                with numpyro.handlers.scope(prefix=f"joint/{joint}"):
+                    sk._NARX.guide(sk._joint_batch(batch, joint), config=jc,
+                                   n_total=n_total)
+
+    return LoopedSkeleton()
+
+
+def _timed_steps(arch, data, cfg, reps: int) -> dict:  # noqa: ANN001
+    import jax.numpy as jnp
+
+    from rgp_zoo.infer.config import Stage, TrainConfig
+    from rgp_zoo.infer.fit import clear_step_cache, prepare_svi
+
+    clear_step_cache()
+    setup = prepare_svi(arch, data, cfg, TrainConfig(stages=(Stage(steps=1, learning_rate=1e-3),)), seed=0)
+    mask = jax.tree.map(jnp.ones_like, setup.uparams)
+    up, st = setup.uparams, setup.opt_state
+    key, idx = jax.random.PRNGKey(0), jnp.zeros((0,), jnp.int32)
+    elbo = float(setup.elbo.loss(key, setup.constrain(up), arch.model, arch.guide,
+                                 setup.data, config=cfg, n_total=setup.n_total))
+    t0 = time.perf_counter()
+    up, st, loss = setup.step(up, st, key, setup.data, idx, 1e-3, mask,
+                              setup.transforms)
+    loss.block_until_ready()
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        up, st, loss = setup.step(up, st, key, setup.data, idx, 1e-3, mask,
+                                  setup.transforms)
+        loss.block_until_ready()
+        times.append(time.perf_counter() - t0)
+    return {"ms_step": 1e3 * float(np.median(times)),
+            "ms_step_min": 1e3 * float(np.min(times)), "compile_s": compile_s,
+            "elbo0": elbo}
+
+
+def measure(reps: int = 30) -> list[dict]:
+    """Stacked and looped steps for V1 and V3 couplings, interleaved per variant.
+
+    Returns one dict per (variant, implementation): ``label``, ``ms_step``,
+    ``ms_step_min``, ``compile_s``, ``speedup`` (looped ms over stacked ms, on the
+    stacked row) and ``elbo_rel_diff`` (stacked vs looped ELBO at the same params).
+    """
+    from rgp_zoo.models import get_architecture
+    from rgp_zoo.models.narx_skeleton import DEFAULT_GP, Config
+
+    train = _data()
+    stacked, looped = get_architecture("gp_narx_skeleton"), _looped()
+    rows = []
+    for variant, coupling, lag_u in (("V1", "independent", 0),
+                                     ("V3", "parent_and_root", LAG)):
+        cfg = Config(lag_y=LAG, lag_u=lag_u, coupling=coupling, hierarchy="chain",
+                     gp=DEFAULT_GP)
+        data = stacked.training_data(train, cfg)
+        ref = _timed_steps(looped, data, cfg, reps)
+        new = _timed_steps(stacked, data, cfg, reps)
+        rel = abs(new["elbo0"] - ref["elbo0"]) / abs(ref["elbo0"])
+        rows.append({"label": f"{variant} looped (reference)", **ref})
+        rows.append({"label": f"{variant} stacked (default)", **new,
+                     "speedup": ref["ms_step"] / new["ms_step"], "elbo_rel_diff": rel})
+    return rows
+
+
+def skeleton_table(rows: list[dict]) -> str:
+    """Markdown table of :func:`measure`'s rows."""
+    lines = [
+        "| configuration | ms/step (median) | ms/step (min) | compile s | speed-up "
+        "| ELBO rel. diff |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        sp = f"{r['speedup']:.2f}x" if "speedup" in r else ""
+        diff = f"{r['elbo_rel_diff']:.1e}" if "elbo_rel_diff" in r else ""
+        lines.append(
+            f"| {r['label']} | {r['ms_step']:.1f} | {r['ms_step_min']:.1f} | "
+            f"{r['compile_s']:.1f} | {sp} | {diff} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=30, help="timed steps per row")
+    args = parser.parse_args()
+    jax.config.update("jax_enable_x64", True)
+    rows = measure(args.reps)
+    print(f"skeleton GP-NARX at thesis sizes ({SIZES}), float64:")
+    print(skeleton_table(rows))
+    bad = [r for r in rows if r.get("elbo_rel_diff", 0.0) > 1e-10]
+    if bad:
+        raise SystemExit(f"stacked and looped ELBOs differ: {bad}")
+
+
+if __name__ == "__main__":
+    main()
