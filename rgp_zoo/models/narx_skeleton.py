@@ -52,12 +52,13 @@ With the analytic estimator (the default) the joints with equal output counts
 (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`): kernels and moments are
 batched, and each joint keeps one Cholesky and one triangular solve (batched
 LAPACK calls can hang jaxlib 0.10 on CPU; the solve's reverse pass is three
-matrix products, :func:`rgp_zoo.gp.linalg.inverse_cholesky`). At the thesis
-sizes (M = 100, L = 20, 328 windows, full batch, float64, quiet 2-core machine,
-``OPENBLAS_NUM_THREADS=1``) a step went from 129 to 95 ms for V1 and from 156 to
-141 ms for V3 (median of 30), compile ≈ 20 s; the step is about 1 GFLOP of
-``(G, 100, 328)`` products that run at ~10 GFLOP/s. The ``sampled_u`` estimator
-keeps one GP-NARX layer per joint (a Python loop).
+matrix products, :func:`rgp_zoo.gp.linalg.inverse_cholesky`). On the ``fo_v1``
+and ``fo_v3`` presets' cmu_walk steps (M = 100, L = 20, 328 windows, full batch,
+float64, quiet 2-core machine, ``OPENBLAS_NUM_THREADS=1``, median of 30 steps)
+that took a step from 129 to 95 ms (V1) and from 156 to 141 ms (V3), compile
+≈ 20 s; the step is about 1 GFLOP of ``(G, 100, 328)`` products at ~10 GFLOP/s.
+``benchmarks/perf_skeleton.py`` times the stack against the per-joint loop in one
+process. The ``sampled_u`` estimator keeps one GP-NARX layer per joint.
 
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,
