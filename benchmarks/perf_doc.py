@@ -343,10 +343,11 @@ def render(report: dict) -> str:
             f"6, 3, 2 and 1 dofs as in the CMU skeleton), lags {sz.get('lags')}, M = "
             f"{sz.get('m')}, mean-field q(u), analytic estimator, full batch of "
             f"{sz.get('windows')} windows, float64; load {sk.get('load', '?')}. "
-            "*stacked* is the default (joints of equal output count evaluated as one "
-            "stack of layers); *looped* is the same model as a Python loop of "
-            "per-joint layers, timed in the same process on the same data; the ELBOs "
-            "at the initial parameters agree to the relative difference shown.",
+            "*looped* is the default (a Python loop of per-joint GP-NARX layers); "
+            "*stacked* evaluates the joints of equal output count as one stack of "
+            "layers, timed in the same process on the same data (speed-up = looped "
+            "ms over stacked ms; below 1 the stack is slower); the ELBOs at the "
+            "initial parameters agree to the relative difference shown.",
             "",
             skeleton_table(sk["rows"]),
             "",

@@ -1,10 +1,9 @@
-"""Milliseconds per SVI step of the skeleton GP-NARX (thesis V1/V3): stacked vs looped.
+"""Milliseconds per SVI step of the skeleton GP-NARX (thesis V1/V3): looped vs stacked.
 
 The fully observed thesis variants are 29 GP-NARX layers, one per CMU joint.
-``SkeletonNARX.model`` evaluates the joints with equal output counts as one stack
-(:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`); the reference here is the same
-model written as a Python loop of per-joint GP-NARX layers (what the stack
-replaced, and what the ``sampled_u`` estimator still runs). Both steps are built
+``SkeletonNARX.model`` is a Python loop of per-joint GP-NARX layers (the default);
+the alternative timed here evaluates the joints with equal output counts as one
+stack (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`). Both steps are built
 by :func:`rgp_zoo.infer.fit.prepare_svi` and timed in this process on the same
 data and parameters; their ELBOs at the initial parameters must agree to 1e-10
 (relative), so the comparison is of one computation.
@@ -53,28 +52,48 @@ def _data():  # noqa: ANN202
     return SequenceBatch(seqs)
 
 
-def _looped():  # noqa: ANN202
-    """The reference: the skeleton model as a Python loop of per-joint layers."""
+def _stacked():  # noqa: ANN202
+    """The alternative: joints of equal output count as one stack of layers."""
+    import jax.numpy as jnp
     import numpyro
 
+    from rgp_zoo.gp.layer import stacked_sparse_gp_model
+    from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
     from rgp_zoo.models import narx_skeleton as sk
 
-    class LoopedSkeleton(sk.SkeletonNARX):
+    def groups(batch):  # noqa: ANN001, ANN202
+        out: dict[int, list[str]] = {}
+        for joint in sk._joint_names(batch):
+            out.setdefault(batch[f"Y/{joint}"].shape[-1], []).append(joint)
+        return out
+
+    class StackedSkeleton(sk.SkeletonNARX):
         def model(self, batch, *, config, n_total):  # noqa: ANN001, ANN202, D102
-            jc = sk._joint_config(config)
-            for joint in sk._joint_names(batch):
-                with numpyro.handlers.scope(prefix=f"joint/{joint}"):
-                    sk._NARX.model(sk._joint_batch(batch, joint), config=jc,
-                                   n_total=n_total)
+            for P, members in groups(batch).items():
+                mean, var_sum = stacked_sparse_gp_model(
+                    [batch[f"X/{j}"] for j in members],
+                    [f"joint/{j}/f" for j in members], d_out=P, config=config.gp,
+                )
+                noise = []
+                for j in members:
+                    with numpyro.handlers.scope(prefix=f"joint/{j}"):
+                        noise.append(noise_variance("noise", P, config.init_noise,
+                                                    config.min_noise))
+                noise = jnp.stack(noise)
+                Y = jnp.stack([batch[f"Y/{j}"].T for j in members])
+                ell = gaussian_expected_log_lik(Y, mean, 0.0, noise[..., None])
+                with numpyro.handlers.scale(scale=n_total / Y.shape[-1]):
+                    numpyro.factor(f"joints_p{P}/ell",
+                                   jnp.sum(ell) - 0.5 * jnp.sum(var_sum / noise))
 
         def guide(self, batch, *, config, n_total):  # noqa: ANN001, ANN202, D102
             jc = sk._joint_config(config)
-            for joint in sk._joint_names(batch):
+            for joint in (j for m in groups(batch).values() for j in m):
                 with numpyro.handlers.scope(prefix=f"joint/{joint}"):
                     sk._NARX.guide(sk._joint_batch(batch, joint), config=jc,
                                    n_total=n_total)
 
-    return LoopedSkeleton()
+    return StackedSkeleton()
 
 
 def _timed_steps(arch, data, cfg, reps: int) -> dict:  # noqa: ANN001
@@ -118,7 +137,7 @@ def measure(reps: int = 30) -> list[dict]:
     from rgp_zoo.models.narx_skeleton import DEFAULT_GP, Config
 
     train = _data()
-    stacked, looped = get_architecture("gp_narx_skeleton"), _looped()
+    looped, stacked = get_architecture("gp_narx_skeleton"), _stacked()
     rows = []
     for variant, coupling, lag_u in (("V1", "independent", 0),
                                      ("V3", "parent_and_root", LAG)):
@@ -128,8 +147,8 @@ def measure(reps: int = 30) -> list[dict]:
         ref = _timed_steps(looped, data, cfg, reps)
         new = _timed_steps(stacked, data, cfg, reps)
         rel = abs(new["elbo0"] - ref["elbo0"]) / abs(ref["elbo0"])
-        rows.append({"label": f"{variant} looped (reference)", **ref})
-        rows.append({"label": f"{variant} stacked (default)", **new,
+        rows.append({"label": f"{variant} looped (default)", **ref})
+        rows.append({"label": f"{variant} stacked", **new,
                      "speedup": ref["ms_step"] / new["ms_step"], "elbo_rel_diff": rel})
     return rows
 

@@ -47,18 +47,15 @@ skeleton tree; the control ``u`` is the test sequence's (the true root delta).
 
 Cost per SVI step: :math:`\sum_j O(M B D^j_{in} + M^2 B + M^3 + P_j M B)` for J
 joints (29 for CMU); a rollout step costs :math:`O(S \sum_j M (D^j_{in} + P_j))`.
-With the analytic estimator (the default) the joints with equal output counts
-(CMU: 1, 2, 3 and 6 dofs) are one stack of layers
-(:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`): kernels and moments are
-batched, and each joint keeps one Cholesky and one triangular solve (batched
-LAPACK calls can hang jaxlib 0.10 on CPU; the solve's reverse pass is three
-matrix products, :func:`rgp_zoo.gp.linalg.inverse_cholesky`). On the ``fo_v1``
-and ``fo_v3`` presets' cmu_walk steps (M = 100, L = 20, 328 windows, full batch,
-float64, quiet 2-core machine, ``OPENBLAS_NUM_THREADS=1``, median of 30 steps)
-that took a step from 129 to 95 ms (V1) and from 156 to 141 ms (V3), compile
-≈ 20 s; the step is about 1 GFLOP of ``(G, 100, 328)`` products at ~10 GFLOP/s.
-``benchmarks/perf_skeleton.py`` times the stack against the per-joint loop in one
-process. The ``sampled_u`` estimator keeps one GP-NARX layer per joint.
+The joints are a Python loop of GP-NARX layers. Evaluating the joints of equal
+output count as one stack (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`, with
+:func:`rgp_zoo.gp.linalg.inverse_cholesky` so that no batched LAPACK call is needed:
+those can hang jaxlib 0.10 on CPU) was measured and not adopted: at the thesis
+sizes (M = 100, L = 20, 328 windows, float64, 2-core machine) it took 94.8
+against the loop's 91.1 ms per step for V1 and 139.9 against 128.6 ms for V3
+(``python benchmarks/perf_svi.py --update skeleton``, ``docs/performance.md``).
+What did pay was dropping the ``(M, M)`` product of the mean-field variance term:
+the ``fo_v1`` step on cmu_walk went from 129 to 76 ms (median of 30).
 
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,
@@ -86,13 +83,7 @@ import numpyro
 
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
-from rgp_zoo.gp.layer import (
-    SparseGPConfig,
-    layer_posterior,
-    stackable,
-    stacked_sparse_gp_model,
-)
-from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
+from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
@@ -374,14 +365,6 @@ def _joint_names(batch: Mapping[str, Any]) -> list[str]:
     return [k[2:] for k in batch if k.startswith("X/")]
 
 
-def _joint_groups(batch: Mapping[str, Any]) -> dict[int, list[str]]:
-    """Joints by output count ``P_j``, in order of first appearance (stacked model)."""
-    groups: dict[int, list[str]] = {}
-    for joint in _joint_names(batch):
-        groups.setdefault(batch[f"Y/{joint}"].shape[-1], []).append(joint)
-    return groups
-
-
 def _joint_batch(batch: Mapping[str, Any], joint: str) -> dict[str, Any]:
     return {"X": batch[f"X/{joint}"], "Y": batch[f"Y/{joint}"]}
 
@@ -489,46 +472,16 @@ class SkeletonNARX(SVIArchitecture):
         return init
 
     def model(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
-        """Sum of per-joint GP-NARX models, one ``scope("joint/<joint>")`` each.
-
-        With the analytic estimator (and a whitened, shared-kernel layer) the joints
-        with equal output counts are evaluated as one stack
-        (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`): the same sites and the
-        same ELBO, in a few large operations instead of ~1 000 small ones per joint.
-        """
+        """Sum of per-joint GP-NARX models, one ``scope("joint/<joint>")`` each."""
         jc = _joint_config(config)
-        if not stackable(config.gp):
-            for joint in _joint_names(batch):
-                with numpyro.handlers.scope(prefix=f"joint/{joint}"):
-                    _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
-            return
-        for P, members in _joint_groups(batch).items():
-            mean, var_sum = stacked_sparse_gp_model(
-                [batch[f"X/{j}"] for j in members],
-                [f"joint/{j}/f" for j in members], d_out=P, config=config.gp,
-            )  # (G, P, B), (G, P)
-            noise = []
-            for j in members:
-                with numpyro.handlers.scope(prefix=f"joint/{j}"):
-                    noise.append(noise_variance(
-                        "noise", P, config.init_noise, config.min_noise
-                    ))
-            noise = jnp.stack(noise)  # (G, P)
-            Y = jnp.stack([batch[f"Y/{j}"].T for j in members])  # (G, P, B)
-            B = Y.shape[-1]
-            ell = gaussian_expected_log_lik(Y, mean, 0.0, noise[..., None])
-            with numpyro.handlers.scale(scale=n_total / B):
-                numpyro.factor(
-                    f"joints_p{P}/ell", jnp.sum(ell) - 0.5 * jnp.sum(var_sum / noise)
-                )
+        for joint in _joint_names(batch):
+            with numpyro.handlers.scope(prefix=f"joint/{joint}"):
+                _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
 
     def guide(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
         """Per-joint q(u) (and q of the hyperparameters when variational)."""
         jc = _joint_config(config)
-        joints = _joint_names(batch)
-        if stackable(config.gp):  # the model's order of sites
-            joints = [j for members in _joint_groups(batch).values() for j in members]
-        for joint in joints:
+        for joint in _joint_names(batch):
             with numpyro.handlers.scope(prefix=f"joint/{joint}"):
                 _NARX.guide(_joint_batch(batch, joint), config=jc, n_total=n_total)
 
