@@ -249,10 +249,9 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
 
 
 @pytest.mark.parametrize("estimator", ["analytic", "sampled_u"])
-def test_joints_of_mixed_sizes_train_stacked_or_looped_with_one_elbo(estimator):
-    """Joints of 2, 1 and 2 dofs: the stacked (analytic) model's ELBO is the
-    per-joint GP-NARX sum, and model and guide declare their sites in one order
-    (no mean-field warning)."""
+def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(estimator):
+    """Joints of 2, 1 and 2 dofs: the skeleton ELBO is the per-joint GP-NARX sum,
+    and model and guide declare their sites in one order (no mean-field warning)."""
     import warnings
 
     rng = np.random.default_rng(0)
