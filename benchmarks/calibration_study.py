@@ -288,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     t0 = time.perf_counter()
     studies = [
         study(d, args.preset, args.data_dir, args.seed, args.num_paths)

@@ -44,6 +44,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
 
     from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
     from rgp_zoo.data.registry import load_dataset

@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from perf_svi import SCHEDULER_FIX, floor_flops, step_table  # noqa: E402
+from perf_svi import SCHEDULER_FIX, allocator_table, floor_flops, step_table  # noqa: E402
 
 
 def _updated_line(report: dict) -> str:
@@ -142,6 +142,21 @@ def render(report: dict) -> str:
             f"| float32 step ≤ 15 ms | {f32['median_ms']:.1f} ms (best "
             f"{f32['best_ms']:.1f}) | {_target(f32['median_ms'] <= 15)} |"
         )
+    if f64 and f32:
+        # the issue's caps over its floor at the matmul rates it quotes
+        for prec, r, cap, issue_rate in (("float64", f64, 30, 100.0),
+                                         ("float32", f32, 15, 220.0)):
+            factor = cap / (r["floor_gflop"] / issue_rate * 1e3)
+            # the faster of the measured GEMM shapes (the stricter floor)
+            rate = max(v["median_gflops"] for v in ceil[prec[0] + prec[-2:]].values())
+            floor_ms = 1e3 * r["floor_gflop"] / rate
+            lines.append(
+                f"| {prec} step ≤ {cap} ms, scaled to this machine ({cap} ms is "
+                f"{factor:.1f}x the floor at the issue's {issue_rate:.0f} GFLOP/s; "
+                f"here {factor:.1f}x floor = {factor * floor_ms:.1f} ms) | "
+                f"{r['median_ms'] / floor_ms:.2f}x floor | "
+                f"{_target(r['median_ms'] <= factor * floor_ms)} |"
+            )
     if ro and "median_s" in ro:
         lines.append(
             f"| rollout 100 x 300 x 62 ≤ 0.5 s | {ro['median_s']:.3f} s | "
@@ -158,6 +173,29 @@ def render(report: dict) -> str:
             f"FLOP floor of the float64 mocap step: "
             f"{f64['floor_gflop']:.3f} GFLOP = {floor_ms:.1f} ms at the "
             "measured matmul rate (see `floor_flops` for what is counted).",
+            "",
+        ]
+
+    alloc = report.get("allocator")
+    if isinstance(alloc, dict) and alloc.get("rows"):
+        env = ", ".join(f"`{k}={v}`" for k, v in alloc.get("tuned_env", {}).items())
+        lines += [
+            "## Allocator",
+            "",
+            "XLA on CPU allocates each intermediate of a step with `malloc`. Under "
+            "glibc's defaults the megabyte buffers of the mocap step are unmapped or "
+            "trimmed back to the OS when freed, so every step page-faults on each "
+            "4 KiB page it writes again (seen in an XLA profile as elementwise "
+            "fusions and copies running at 1-3 GB/s). `rgp_zoo.tune_allocator()` "
+            f"({env}, via `mallopt` and the environment) keeps them mapped; the CLI, "
+            "the test session and the benchmark scripts call it at program entry, "
+            "and a user's own program should too (`RGP_ZOO_MALLOC=default` opts out; "
+            "the cost is that memory freed after a peak stays resident). Each run "
+            f"below is its own subprocess, alternated {alloc['rounds']} times "
+            f"(median of the runs' medians; load {alloc['load']}); every other table "
+            "on this page runs tuned.",
+            "",
+            allocator_table(alloc),
             "",
         ]
 

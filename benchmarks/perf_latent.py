@@ -203,6 +203,8 @@ def main() -> None:
     parser.add_argument("--only", default="", help="comma-separated row labels")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", not args.float32)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     only = tuple(s.strip() for s in args.only.split(",") if s.strip())
     device = jax.devices()[0]
     print(

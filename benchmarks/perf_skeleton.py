@@ -3,7 +3,7 @@
 The fully observed thesis variants are 29 GP-NARX layers, one per CMU joint.
 ``SkeletonNARX.model`` is a Python loop of per-joint GP-NARX layers (the default);
 the alternative timed here evaluates the joints with equal output counts as one
-stack (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`). Both steps are built
+stack (:func:`stacked_layers.stacked_sparse_gp_model`, beside this file). Both steps are built
 by :func:`rgp_zoo.infer.fit.prepare_svi` and timed in this process on the same
 data and parameters; their ELBOs at the initial parameters must agree to 1e-10
 (relative), so the comparison is of one computation.
@@ -57,7 +57,7 @@ def _stacked():  # noqa: ANN202
     import jax.numpy as jnp
     import numpyro
 
-    from rgp_zoo.gp.layer import stacked_sparse_gp_model
+    from stacked_layers import stacked_sparse_gp_model
     from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
     from rgp_zoo.models import narx_skeleton as sk
 
@@ -175,6 +175,8 @@ def main() -> None:
     parser.add_argument("--reps", type=int, default=30, help="timed steps per row")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     rows = measure(args.reps)
     print(f"skeleton GP-NARX at thesis sizes ({SIZES}), float64:")
     print(skeleton_table(rows))

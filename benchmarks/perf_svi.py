@@ -21,6 +21,10 @@ ratio measured in the same process, steps interleaved):
   parameterisation and optimiser (the expert's baseline; "peer ratio" = rgp_zoo /
   plain, paired per repeat). GFLOP/s is :func:`floor_flops` / median time; "x ceil"
   is that rate over the measured matmul rate of the same precision.
+* **allocator** - the mocap-size steps with glibc's default heap settings against
+  :func:`rgp_zoo.tune_allocator` (freed buffers stay mapped), each in its own
+  subprocess, alternated twice (the other tables run tuned unless
+  ``--allocator default``).
 * **ceiling** - GEMM GFLOP/s of this machine at the step's dominant shape.
 * **rollout** - ``GPNARX.predict`` for S = 100 paths x 300 steps, D = 62, L = 20,
   M = 100, after compile.
@@ -64,6 +68,7 @@ PER_OUTPUT_LIMIT_S = 75
 PARTS = (
     "ceiling",
     "steps",
+    "allocator",
     "per_output",
     "rollout",
     "compiles",
@@ -148,7 +153,7 @@ def floor_flops(
 
 
 def thread_settings() -> dict[str, str]:
-    """Thread-related environment of this process (recorded with every table)."""
+    """Thread and allocator environment of this process (recorded with every table)."""
     keys = (
         "XLA_FLAGS",
         "OPENBLAS_NUM_THREADS",
@@ -156,6 +161,8 @@ def thread_settings() -> dict[str, str]:
         "MKL_NUM_THREADS",
         "JAX_PLATFORMS",
         "JAX_ENABLE_X64",
+        "MALLOC_MMAP_THRESHOLD_",
+        "MALLOC_TRIM_THRESHOLD_",
     )
     out = {k: os.environ.get(k, "(unset)") for k in keys}
     try:
@@ -956,6 +963,82 @@ def run_worker(kind: str, task: dict, timeout: float, env: dict | None = None) -
     }
 
 
+ALLOCATOR_ROUNDS = 2
+
+
+def _default_allocator_env(env: dict) -> dict:
+    """``env`` with glibc's malloc left at its defaults (for the comparison runs)."""
+    for key in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES"):
+        env.pop(key, None)
+    env["RGP_ZOO_MALLOC"] = "default"
+    return env
+
+
+def allocator_comparison(reps: int) -> dict:
+    """Mocap-size steps under glibc's defaults and tuned, alternated in subprocesses."""
+    import rgp_zoo
+
+    tuned_env = dict(os.environ)
+    tuned_env.pop("RGP_ZOO_MALLOC", None)
+    tuned_env.update(
+        {k: v for k, v in rgp_zoo.allocator_settings().items() if k.startswith("MALLOC")}
+    )
+    if "MALLOC_MMAP_THRESHOLD_" not in os.environ:  # --allocator default
+        from rgp_zoo.runtime import MMAP_THRESHOLD, TRIM_THRESHOLD
+
+        tuned_env["MALLOC_MMAP_THRESHOLD_"] = str(MMAP_THRESHOLD)
+        tuned_env["MALLOC_TRIM_THRESHOLD_"] = str(TRIM_THRESHOLD)
+    envs = {"default": _default_allocator_env(dict(os.environ)), "tuned": tuned_env}
+    configs = [
+        _cfg(*MOCAP, "f64"),
+        _cfg(*MOCAP, "f64", "sampled_u"),
+        _cfg(*MOCAP, "f32"),
+    ]
+    runs: dict[str, list[dict]] = {"default": [], "tuned": []}
+    for _ in range(ALLOCATOR_ROUNDS):
+        for setting, env in envs.items():
+            for prec in ("f64", "f32"):
+                task = {
+                    "precision": prec,
+                    "configs": [c for c in configs if c["precision"] == prec],
+                    "reps": reps,
+                }
+                r = _run_with_env(task, env, 600)
+                if r["status"] == "ok":
+                    runs[setting] += r["result"]
+    rows = []
+    for cfg in configs:
+        key = (cfg["precision"], cfg["estimator"])
+        med = {
+            s: [
+                x["median_ms"]
+                for x in runs[s]
+                if (x["precision"], x["estimator"]) == key
+            ]
+            for s in runs
+        }
+        if not (med["default"] and med["tuned"]):
+            continue
+        d, t = statistics.median(med["default"]), statistics.median(med["tuned"])
+        rows.append({"precision": cfg["precision"], "estimator": cfg["estimator"],
+                     "default_ms": d, "tuned_ms": t, "runs": len(med["tuned"]),
+                     "speedup": d / t})
+    return {"rows": rows, "rounds": ALLOCATOR_ROUNDS, "load": load_average(),
+            "tuned_env": {k: tuned_env[k] for k in tuned_env if k.startswith("MALLOC")}}
+
+
+def allocator_table(res: dict) -> str:
+    """Markdown table of :func:`allocator_comparison`."""
+    return _fmt_table(
+        ["config", "default ms/step", "tuned ms/step", "speed-up"],
+        [
+            [f"{r['precision']} D_in=1240 M=100 B=1024 {r['estimator']}",
+             f"{r['default_ms']:.1f}", f"{r['tuned_ms']:.1f}", f"{r['speedup']:.2f}x"]
+            for r in res["rows"]
+        ],
+    )
+
+
 def _fmt_table(headers: list[str], rows: list[list[str]]) -> str:
     widths = [
         max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
@@ -1104,6 +1187,13 @@ def main(argv: list[str] | None = None) -> int:
         default="1",
         help="OPENBLAS_NUM_THREADS for the workers ('default' = unset)",
     )
+    ap.add_argument(
+        "--allocator",
+        choices=("tuned", "default"),
+        default="tuned",
+        help="glibc heap settings for the workers: rgp_zoo.tune_allocator() or "
+        "the C library's defaults",
+    )
     ap.add_argument("--skip", default="", help="comma list of parts to skip")
     ap.add_argument(
         "--update",
@@ -1131,6 +1221,12 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.update(env)
     if args.blas_threads == "default":
         os.environ.pop("OPENBLAS_NUM_THREADS", None)
+    if args.allocator == "tuned":
+        import rgp_zoo
+
+        rgp_zoo.tune_allocator()  # sets the glibc variables the workers inherit
+    else:
+        _default_allocator_env(os.environ)
     threads = thread_settings()
     t_start = time.perf_counter()
     report = {
@@ -1176,6 +1272,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{load_average()}; threads {threads}):"
         )
         print(step_table(report["steps"], report["ceiling"]))
+
+    if "allocator" not in skip:
+        report["allocator"] = allocator_comparison(min(reps, 10))
+        print("\nallocator (mocap-size steps, one subprocess per run, alternated):")
+        print(allocator_table(report["allocator"]))
 
     if "per_output" not in skip and mode != "quick":
         report["per_output"] = []

@@ -25,6 +25,8 @@ def main() -> None:
     parser.add_argument("--kinds", default="control,window,gru")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", True)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
 
     from rgp_zoo.data import toy
     from rgp_zoo.gp.layer import SparseGPConfig

@@ -62,6 +62,8 @@ def main() -> None:
     args = parser.parse_args()
 
     jax.config.update("jax_enable_x64", True)  # program entry (STYLE §3)
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
     from rgp_zoo.data.registry import load_dataset
     from rgp_zoo.infer.config import Stage, TrainConfig

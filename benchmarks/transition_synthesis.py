@@ -140,6 +140,8 @@ def main() -> None:  # noqa: D103
     args = ap.parse_args()
     defaults = ap.parse_args([])
     rgp_zoo.enable_x64()
+    from rgp_zoo.runtime import tune_allocator
+    tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     if args.base not in BASE_CONFIGS and args.base_config is None:
         raise SystemExit(f"--base {args.base} needs --base-config")
     base_config = (json.loads(args.base_config) if args.base_config is not None

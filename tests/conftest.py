@@ -23,6 +23,7 @@ def pytest_configure(config: pytest.Config) -> None:  # noqa: D103
     # one OpenBLAS thread for jaxlib's LAPACK calls, set before the first
     # factorisation loads the library (see rgp_zoo.limit_blas_threads)
     rgp_zoo.limit_blas_threads(1)
+    rgp_zoo.tune_allocator()  # freed buffers stay mapped (rgp_zoo.runtime)
 
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"

@@ -283,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     rgp_zoo.limit_blas_threads(1)  # before any factorisation (docs/performance.md)
+    rgp_zoo.tune_allocator()  # keep freed buffers mapped: half a mocap step (same page)
     args = _parser().parse_args(argv or ["run"])
     if args.command == "run" and not getattr(args, "float32", False):
         rgp_zoo.enable_x64()

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 
 from rgp_zoo.gp.inducing import InducingPosterior
-from rgp_zoo.gp.linalg import solve_lower, solve_upper
+from rgp_zoo.gp.linalg import quadratic_traces, solve_lower, solve_upper
 
 __all__ = ["conditional", "conditional_from_q", "projection", "summed_moments"]
 
@@ -165,8 +165,10 @@ def summed_moments(
         return mean, var_sum + jnp.sum(q_cov_diag * (h[0] if shared else h), axis=-1)
     G = jnp.einsum("kmn,kln->kml", A, A)  # (Pk, M, M)
     H = G if Lz is None else solve_upper(Lz, jnp.swapaxes(solve_upper(Lz, G), -1, -2))
-    if q_cov_factor is not None:
-        HF = _project(q_cov_factor, H, "pmk,lm->plk", "pmk,plm->plk")
+    if q_cov_factor is not None and shared:
+        var_sum = var_sum + quadratic_traces(H[0], q_cov_factor)
+    elif q_cov_factor is not None:
+        HF = jnp.einsum("pmk,plm->plk", q_cov_factor, H)
         var_sum = var_sum + jnp.sum(q_cov_factor * HF, axis=(-2, -1))
     if q_cov_diag is not None:
         h = jnp.diagonal(H, axis1=-2, axis2=-1)  # (Pk, M)

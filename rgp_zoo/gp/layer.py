@@ -38,7 +38,6 @@ References: Titsias 2009; Hensman et al. 2013, 2015 (SVGP).
 
 from __future__ import annotations
 
-from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass
 from functools import partial
 from typing import Literal
@@ -50,15 +49,14 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.distributions import constraints
 
-from rgp_zoo.gp.conditional import conditional, summed_moments
+from rgp_zoo.gp.conditional import conditional
 from rgp_zoo.gp.inducing import (
     Q_FAMILIES,
     InducingPosterior,
-    WhitenedInducingPrior,
     inducing_prior,
 )
 from rgp_zoo.gp.kernels import KERNELS, get_kernel
-from rgp_zoo.gp.linalg import cholesky, inverse_cholesky
+from rgp_zoo.gp.linalg import cholesky
 
 __all__ = [
     "GPLayerPosterior",
@@ -67,8 +65,6 @@ __all__ = [
     "layer_posterior",
     "sparse_gp_guide",
     "sparse_gp_model",
-    "stackable",
-    "stacked_sparse_gp_model",
 ]
 
 Estimator = Literal["analytic", "sampled_u"]
@@ -339,92 +335,6 @@ def sparse_gp_model(
             summed_var=summed_var,
         )
     return conditional(Kzx, kxx, Lz, u, whiten=config.whiten, summed_var=summed_var)
-
-
-def stackable(config: SparseGPConfig) -> bool:
-    """Whether :func:`stacked_sparse_gp_model` supports ``config``.
-
-    It needs the analytic estimator and the whitened parameterisation with one
-    kernel and one Z per layer (then nothing after the Cholesky needs a solve).
-    """
-    return (config.estimator == "analytic" and config.whiten
-            and config.share_kernel and config.share_inducing)
-
-
-def stacked_sparse_gp_model(
-    Xs: SequenceABC[jax.Array], prefixes: SequenceABC[str], *, d_out: int,
-    config: SparseGPConfig,
-) -> tuple[jax.Array, jax.Array]:
-    """Model side of G independent layers with P outputs each, as one batch.
-
-    Layer g declares exactly the sites of :func:`sparse_gp_model` under
-    ``scope(prefix=prefixes[g])`` (same names, shapes and initial values), and its
-    moments equal ``sparse_gp_model(Xs[g], d_out=d_out, config=config,
-    summed_var=True)``. The kernel matrices and the moments are computed for all
-    layers at once (inputs of different widths are zero-padded, with lengthscale 1
-    in the padding, which adds nothing to any kernel of :mod:`rgp_zoo.gp.kernels`),
-    so a step of many small layers is a few large operations instead of many small
-    ones. ``A = L_z⁻¹ K_zx`` is a batched matrix product with ``L_z⁻¹`` from
-    :func:`rgp_zoo.gp.linalg.inverse_cholesky`, two LAPACK calls per layer forward
-    and none backward; they stay one call per layer, because batched LAPACK calls
-    can hang jaxlib 0.10 on CPU (``benchmarks/repro_batched_cholesky_hang.py``).
-
-    Args:
-        Xs: the layers' inputs ``(N, D_g)`` (equal N).
-        prefixes: one scope prefix per layer, e.g. ``"joint/lfemur/f"``.
-        d_out: P, the outputs of every layer.
-        config: shared by every layer; :func:`stackable` must hold.
-
-    Returns:
-        ``mean (G, P, N)`` and ``Σ_n var (G, P)`` of ``q(f)``.
-    """
-    if not stackable(config):
-        raise ValueError(
-            "stacked_sparse_gp_model needs estimator='analytic', whiten=True and a "
-            f"shared kernel and Z, got {config}"
-        )
-    if len(Xs) != len(prefixes) or not Xs:
-        raise ValueError(
-            f"need one prefix per input array, got {len(Xs)} inputs and "
-            f"{len(prefixes)} prefixes"
-        )
-    M = config.num_inducing
-    sites = []
-    for X, prefix in zip(Xs, prefixes, strict=True):
-        with numpyro.handlers.scope(prefix=prefix):
-            variance, lengthscale = _kernel_hyperparameters_model(
-                X.shape[-1], d_out, config
-            )
-            Z = _inducing_inputs(X.shape[-1], d_out, config)
-            numpyro.sample("u", WhitenedInducingPrior(d_out, M, X.dtype))
-            sites.append((variance, lengthscale, Z, q_u(d_out, config)))
-    width = max(X.shape[-1] for X in Xs)
-
-    def pad(a: jax.Array, value: float) -> jax.Array:
-        widths = [(0, 0)] * (a.ndim - 1) + [(0, width - a.shape[-1])]
-        return jnp.pad(a, widths, constant_values=value)
-
-    X = jnp.stack([pad(x, 0.0) for x in Xs])  # (G, N, D)
-    Z = jnp.stack([pad(s[2], 0.0) for s in sites])  # (G, M, D)
-    variance = jnp.stack([s[0] for s in sites])  # (G,)
-    lengthscale = jnp.stack([pad(s[1], 1.0) for s in sites])  # (G, D)
-    kernel = get_kernel(config.kernel)
-    Kzz = jax.vmap(lambda z, v, ls: kernel(z, z, v, ls))(Z, variance, lengthscale)
-    Kzx = jax.vmap(kernel)(Z, X, variance, lengthscale)
-    kxx = jax.vmap(kernel.diag)(X, variance, lengthscale)
-    Lz_inv = jnp.stack([
-        inverse_cholesky(Kzz[g], config.jitter) for g in range(len(Xs))
-    ])  # (G, M, M)
-    A = Lz_inv @ Kzx  # (G, M, N)
-
-    def stack_q(field: str) -> jax.Array | None:
-        values = [getattr(s[3], field) for s in sites]
-        return None if values[0] is None else jnp.stack(values)
-
-    # (None, a q family without that term, is an empty pytree to vmap)
-    return jax.vmap(
-        lambda a, k, m, f, d: summed_moments(a[None], k[None], m, f, d)
-    )(A, kxx, stack_q("loc"), stack_q("cov_factor"), stack_q("cov_diag"))
 
 
 def sparse_gp_guide(*, d_in: int, d_out: int, config: SparseGPConfig) -> jax.Array:

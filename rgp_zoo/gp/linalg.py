@@ -1,4 +1,4 @@
-"""Numerics shared by every GP layer: jittered Cholesky and triangular solves.
+"""Numerics shared by every GP layer: jittered Cholesky, triangular solves, traces.
 
 This is the only place that adds jitter or factorises a kernel matrix.
 """
@@ -14,7 +14,7 @@ __all__ = [
     "CholeskyError",
     "add_jitter",
     "cholesky",
-    "inverse_cholesky",
+    "quadratic_traces",
     "solve_lower",
     "solve_upper",
 ]
@@ -66,42 +66,39 @@ def solve_upper(L: jax.Array, B: jax.Array) -> jax.Array:
     return solve_triangular(jnp.swapaxes(L, -1, -2), B, lower=False)
 
 
-def _tril_half_diag(X: jax.Array) -> jax.Array:
-    """Φ(X): the lower triangle of ``X (n, n)`` with its diagonal halved."""
-    return jnp.tril(X) - 0.5 * jnp.diag(jnp.diagonal(X))
-
-
 @jax.custom_vjp
-def _inverse_factor(K: jax.Array) -> jax.Array:
-    L = jnp.linalg.cholesky(K)
-    return solve_triangular(L, jnp.eye(K.shape[-1], dtype=K.dtype), lower=True)
+def quadratic_traces(H: jax.Array, F: jax.Array) -> jax.Array:
+    """``tr(F_pᵀ H F_p) (P,)`` for one symmetric ``H (M, M)`` and ``F (P, M, K)``.
 
-
-def _inverse_factor_fwd(K: jax.Array) -> tuple[jax.Array, jax.Array]:
-    Li = _inverse_factor(K)
-    return Li, Li
-
-
-def _inverse_factor_bwd(Li: jax.Array, C: jax.Array) -> tuple[jax.Array]:
-    # dLi = −Φ(Li dK Liᵀ) Li, so K̄ = −Liᵀ Φ(C Liᵀ) Li (symmetrised, as K is)
-    Kbar = -Li.T @ _tril_half_diag(C @ Li.T) @ Li
-    return (0.5 * (Kbar + Kbar.T),)
-
-
-_inverse_factor.defvjp(_inverse_factor_fwd, _inverse_factor_bwd)
-
-
-def inverse_cholesky(K: jax.Array, jitter: float = 1e-6) -> jax.Array:
-    """``L⁻¹ (n, n)`` for the jittered Cholesky factor ``L`` of one ``K (n, n)``.
-
-    Two LAPACK calls forward (the factorisation, one triangular solve against the
-    identity) and none backward: the reverse pass is three matrix products,
-    ``K̄ = −L⁻ᵀ Φ(C L⁻ᵀ) L⁻¹`` for the cotangent ``C`` of ``L⁻¹``, where Φ keeps
-    the lower triangle with the diagonal halved. ``L⁻¹ K_zx`` is then a matrix
-    product that ``vmap`` batches without batched LAPACK calls (which can hang
-    jaxlib 0.10 on CPU). Jitter as in :func:`cholesky` (traced: used once).
+    The q(u) covariance term of the summed variances (:mod:`rgp_zoo.gp.conditional`)
+    with outputs that share ``H``. Written for speed on CPU, where it is the
+    ``P·M³`` part of a GP-NARX step: ``F`` is laid out once as ``(M, P·K)`` so
+    that ``H F`` is one matrix product, and the reverse pass reuses it,
+    ``F̄_p = 2 c_p H F_p`` and ``H̄ = Σ_p c_p F_p F_pᵀ`` (one more product) for the
+    cotangent ``c (P,)`` — two ``P·M²·K`` products where autodiff of the einsum
+    took three, plus three strided transposes of ``F`` (9.5 of 20 ms at
+    P = 62, M = K = 100 on the 2-core machines). ``H`` must be symmetric (the
+    reverse pass uses ``Hᵀ = H``).
     """
-    if isinstance(K, jax.core.Tracer):
-        return _inverse_factor(add_jitter(K, jitter))
-    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
-    return solve_triangular(cholesky(K, jitter), eye, lower=True)  # escalates
+    return _quadratic_traces_fwd(H, F)[0]
+
+
+def _quadratic_traces_fwd(H: jax.Array, F: jax.Array) -> tuple[jax.Array, tuple]:
+    P, M, K = F.shape
+    Ft = jnp.transpose(F, (1, 0, 2)).reshape(M, P * K)  # (M, P K): rows stay contiguous
+    HF = H @ Ft
+    traces = jnp.sum((Ft * HF).reshape(M, P, K), axis=(0, 2))
+    return traces, (Ft, HF)
+
+
+def _quadratic_traces_bwd(res: tuple, c: jax.Array) -> tuple[jax.Array, jax.Array]:
+    Ft, HF = res
+    M, PK = Ft.shape
+    P = c.shape[0]
+    cw = jnp.repeat(c, PK // P)[None, :]  # (1, P K): c_p on F_p's columns
+    H_bar = (Ft * cw) @ Ft.T
+    F_bar = jnp.transpose((2.0 * cw * HF).reshape(M, P, PK // P), (1, 0, 2))
+    return H_bar, F_bar
+
+
+quadratic_traces.defvjp(_quadratic_traces_fwd, _quadratic_traces_bwd)

@@ -48,9 +48,9 @@ skeleton tree; the control ``u`` is the test sequence's (the true root delta).
 Cost per SVI step: :math:`\sum_j O(M B D^j_{in} + M^2 B + M^3 + P_j M B)` for J
 joints (29 for CMU); a rollout step costs :math:`O(S \sum_j M (D^j_{in} + P_j))`.
 The joints are a Python loop of GP-NARX layers. Evaluating the joints of equal
-output count as one stack (:func:`rgp_zoo.gp.layer.stacked_sparse_gp_model`, with
-:func:`rgp_zoo.gp.linalg.inverse_cholesky` so that no batched LAPACK call is needed:
-those can hang jaxlib 0.10 on CPU) was measured and not adopted: at the thesis
+output count as one stack (``benchmarks/stacked_layers.py``, with an inverse
+Cholesky factor so that no batched LAPACK call is needed: those can hang jaxlib
+0.10 on CPU) was measured and not adopted: at the thesis
 sizes (M = 100, L = 20, 328 windows, float64, 2-core machine) it took 94.8
 against the loop's 91.1 ms per step for V1 and 139.9 against 128.6 ms for V3
 (``python benchmarks/perf_svi.py --update skeleton``, ``docs/performance.md``).

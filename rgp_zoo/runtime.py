@@ -1,0 +1,102 @@
+"""Process settings for program entry: float64, BLAS threads, the heap allocator.
+
+None of these runs at import (no import-time side effects): the CLI, the test
+session and the benchmark scripts call them once, before the first computation,
+and so should a user's own program (``docs/performance.md`` has the numbers).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import platform
+
+__all__ = ["allocator_settings", "enable_x64", "limit_blas_threads", "tune_allocator"]
+
+#: glibc ``mallopt`` parameters (``<malloc.h>``)
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+#: requests below this come from the heap, not from a fresh ``mmap`` (bytes)
+MMAP_THRESHOLD = 1 << 30
+#: free memory at the top of the heap kept rather than returned to the OS (bytes)
+TRIM_THRESHOLD = (1 << 31) - 1
+#: set to ``default`` to leave the C library's allocator as it is
+OPT_OUT = "RGP_ZOO_MALLOC"
+_GLIBC_ENV = {
+    "MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD,
+    "MALLOC_TRIM_THRESHOLD_": TRIM_THRESHOLD,
+}
+_state: dict[str, str] = {}
+
+
+def enable_x64(enabled: bool = True) -> None:
+    """Switch JAX to float64 (call once, at program entry)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", enabled)
+
+
+def limit_blas_threads(n: int = 1) -> None:
+    """Default OpenBLAS to ``n`` threads (call once, at program entry).
+
+    jaxlib's CPU Cholesky and triangular solves go through SciPy's OpenBLAS, whose
+    threads compete with XLA's own pool: on the shared 2-core machines a 200x200
+    Cholesky stalled for up to 300 ms and a 200x1024 triangular solve ran 2-4x
+    slower with the default threading (``docs/performance.md``). The library reads
+    ``OPENBLAS_NUM_THREADS`` when the first factorisation loads it, so this must
+    run before that; an explicit setting in the environment wins.
+    """
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", str(int(n)))
+
+
+def _user_set_glibc_malloc() -> bool:
+    return "GLIBC_TUNABLES" in os.environ or any(k in os.environ for k in _GLIBC_ENV)
+
+
+def tune_allocator() -> dict[str, str]:
+    """Keep freed buffers in the process instead of unmapping them (glibc only).
+
+    XLA on CPU allocates every intermediate of a step with ``malloc``. With
+    glibc's defaults, buffers of megabytes come from ``mmap`` or are trimmed
+    back to the OS when freed, so the next step takes a page fault on every
+    4 KiB page it writes: at the mocap size (1024 x 1240 windows, 62 full
+    q(u) factors of 100 x 100) that was half of a float64 GP-NARX step
+    (``docs/performance.md``, *Allocator*). This sets glibc's mmap threshold to
+    1 GiB and its trim threshold to 2 GiB in this process (``mallopt``) and in
+    the environment, so spawned workers start with it. The cost: memory freed
+    after a peak stays in the process (resident) until it exits.
+
+    Does nothing when ``RGP_ZOO_MALLOC=default``, when the environment already
+    sets glibc's malloc (``GLIBC_TUNABLES``, ``MALLOC_*_THRESHOLD_``: an explicit
+    setting wins) or off glibc. Idempotent.
+
+    Returns:
+        :func:`allocator_settings`.
+    """
+    if _state:
+        return allocator_settings()
+    if os.environ.get(OPT_OUT, "").lower() == "default":
+        _state["status"] = f"default ({OPT_OUT}=default)"
+    elif _user_set_glibc_malloc():
+        _state["status"] = "environment (glibc malloc variables already set)"
+    elif platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        _state["status"] = "default (not glibc)"
+    else:
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(_M_MMAP_THRESHOLD, ctypes.c_int(MMAP_THRESHOLD)) == 1
+        ok &= libc.mallopt(_M_TRIM_THRESHOLD, ctypes.c_int(TRIM_THRESHOLD)) == 1
+        if ok:
+            for key, value in _GLIBC_ENV.items():
+                os.environ[key] = str(value)
+            _state["status"] = "tuned"
+        else:  # pragma: no cover - an older glibc that rejects the values
+            _state["status"] = "default (mallopt refused)"
+    return allocator_settings()
+
+
+def allocator_settings() -> dict[str, str]:
+    """What :func:`tune_allocator` did and the glibc settings now in force."""
+    out = {"status": _state.get("status", "default (tune_allocator not called)")}
+    for key in (*_GLIBC_ENV, "GLIBC_TUNABLES"):
+        out[key] = os.environ.get(key, "(unset)")
+    return out

@@ -1,0 +1,64 @@
+"""Program-entry settings of rgp_zoo.runtime: the allocator tuning and its opt-outs."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+
+import pytest
+
+import rgp_zoo
+from rgp_zoo.runtime import MMAP_THRESHOLD, TRIM_THRESHOLD
+
+glibc = pytest.mark.skipif(
+    platform.system() != "Linux" or platform.libc_ver()[0] != "glibc",
+    reason="the allocator tuning applies to glibc only",
+)
+PROBE = (
+    "import json, os, rgp_zoo; first = rgp_zoo.tune_allocator(); "
+    "again = rgp_zoo.tune_allocator(); "
+    "print(json.dumps({'first': first, 'again': again}))"
+)
+
+
+def _probe(**env: str) -> dict:
+    """``tune_allocator`` twice in a fresh interpreter with a clean malloc environment."""
+    base = {k: v for k, v in os.environ.items()
+            if not k.startswith("MALLOC_") and k not in ("GLIBC_TUNABLES", "RGP_ZOO_MALLOC")}
+    out = subprocess.run([sys.executable, "-c", PROBE], env={**base, **env},
+                         capture_output=True, text=True, check=True, timeout=120)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@glibc
+def test_tuning_sets_mallopt_and_the_environment_once():
+    got = _probe()
+    assert got["first"]["status"] == "tuned"
+    assert got["first"]["MALLOC_MMAP_THRESHOLD_"] == str(MMAP_THRESHOLD)
+    assert got["first"]["MALLOC_TRIM_THRESHOLD_"] == str(TRIM_THRESHOLD)
+    assert got["again"] == got["first"]  # idempotent
+
+
+@glibc
+def test_opt_out_leaves_the_allocator_alone():
+    got = _probe(RGP_ZOO_MALLOC="default")["first"]
+    assert got["status"].startswith("default (RGP_ZOO_MALLOC")
+    assert got["MALLOC_MMAP_THRESHOLD_"] == "(unset)"
+
+
+@glibc
+def test_an_explicit_glibc_setting_wins():
+    got = _probe(MALLOC_TRIM_THRESHOLD_="131072")["first"]
+    assert got["status"].startswith("environment")
+    assert got["MALLOC_TRIM_THRESHOLD_"] == "131072"
+    assert got["MALLOC_MMAP_THRESHOLD_"] == "(unset)"  # not half-overridden
+
+
+def test_the_test_session_runs_with_the_settings_it_reports():
+    settings = rgp_zoo.allocator_settings()
+    assert settings["status"] != "default (tune_allocator not called)"  # conftest called it
+    assert set(settings) == {"status", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
+                             "GLIBC_TUNABLES"}
