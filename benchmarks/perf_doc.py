@@ -356,11 +356,14 @@ def render(report: dict) -> str:
             "",
             f"Thesis sizes: D_y = {sz.get('d_y')}, D_u = {sz.get('d_u')}, lags "
             f"{sz.get('lags')}, M = {sz.get('m')}, D_h = {sz.get('d_h')}, minibatches of "
-            f"{sz.get('b')} subsequences of {sz.get('t_sub')} steps, float64, each row "
-            "fitted once through `fit_svi` with the step cache cleared (median over "
-            "chunks of 50 steps). *x NARX* is the step time over GP-NARX's at equal M "
-            "and batch (500 windows); *init s* is the eager set-up before the first "
-            "step (windows, first trace, parameter init).",
+            f"{sz.get('b')} subsequences of {sz.get('t_sub')} steps, float64. Each row "
+            "is fitted once through `fit_svi` with the step cache cleared (*compile s*: "
+            "its first step; *init s*: the eager set-up before it — windows, first "
+            "trace, parameter init); then the cached compiled steps of all rows are "
+            "timed in interleaved rounds of 20 steps (ms/step: median and minimum "
+            "over the rounds). *x NARX* is the median over rounds of the row's step "
+            "time over GP-NARX's in the same round, at equal M and batch (500 "
+            "windows).",
             "",
             latent_table(lat["rows"]),
             "",

@@ -8,10 +8,11 @@ sequences of the right shapes (timings do not depend on the values).
 
 Each configuration is fitted once through :func:`rgp_zoo.infer.fit.fit_svi` with
 the compiled-step cache cleared; the first step's wall time is the compile time
-(``FittedModel.compile_seconds``), the per-step time is the median over chunks of
-50 steps (each chunk's wall time / 50) after the first. ``init s`` is the rest
-of the fit before the first step (data windows, the eager first trace of model
-and guide, parameter initialisation).
+(``FittedModel.compile_seconds``); ``init s`` is the rest of the fit before the
+first step (data windows, the eager first trace of model and guide, parameter
+initialisation). The per-step times come afterwards, from the cached compiled
+steps timed in interleaved rounds of 20 steps per row (6 rounds): the shared
+machines drift over minutes, so only rows timed side by side are comparable.
 
 A GP-NARX row at equal M and batch (the same 62 outputs, lags 20 for y and u,
 B = 10 × 50 = 500 windows per step) is the reference of issue 6's "within 2× of
@@ -155,24 +156,69 @@ def configurations() -> dict[str, tuple[str, object, int]]:
     return rows
 
 
+ROUNDS, STEPS_PER_ROUND = 6, 20
+
+
+def _interleaved_ms(setups: dict[str, object], rounds: int, steps: int) -> dict[str, list[float]]:
+    """ms per step of each prepared step, in rounds that alternate the rows.
+
+    The machines are shared and their speed drifts over minutes, so rows timed one
+    after another are not comparable; within a round every row sees the same
+    conditions, and the per-round ratios are what ``x NARX`` reports.
+    """
+    from rgp_zoo.infer.fit import _freeze_mask, batch_schedule
+
+    state = {}
+    for label, setup in setups.items():
+        sched = batch_schedule(setup.n_total, setup.batch_size, rounds * steps, 1)
+        keys = np.asarray(jax.random.split(jax.random.PRNGKey(1), rounds * steps))
+        state[label] = [setup.uparams, setup.opt_state, sched, keys,
+                        _freeze_mask(setup.uparams, ())]
+    out: dict[str, list[float]] = {label: [] for label in setups}
+    for r in range(rounds):
+        for label, setup in setups.items():
+            up, opt, sched, keys, mask = state[label]
+            t0 = time.perf_counter()
+            for i in range(r * steps, (r + 1) * steps):
+                up, opt, loss = setup.step(up, opt, keys[i], setup.data, sched[i], 1e-3,
+                                           mask, setup.transforms)
+            loss.block_until_ready()
+            out[label].append(1000.0 * (time.perf_counter() - t0) / steps)
+            state[label][:2] = [up, opt]
+    return out
+
+
 def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
     """Time every configuration (or those in ``only``) in this process.
 
-    Returns one dict per row: ``label``, ``ms_step``, ``ms_step_min``,
-    ``compile_s``, ``init_s``, ``x_narx`` (ms/step over the GP-NARX row's).
+    Each row is first fitted once through :func:`~rgp_zoo.infer.fit.fit_svi` for
+    its compile and set-up times (``steps`` steps); then the compiled steps (from
+    the step cache: nothing recompiles) are timed in interleaved rounds
+    (:func:`_interleaved_ms`). Returns one dict per row: ``label``, ``ms_step``
+    (median over rounds), ``ms_step_min``, ``compile_s``, ``init_s``, ``x_narx``
+    (median over rounds of the row's ms/step over the GP-NARX row's in that round).
     """
+    from rgp_zoo.infer.config import TrainConfig
+    from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models import get_architecture
 
     train = _data(4, 300, D_Y, D_U)
-    out = []
+    out, setups = [], {}
     for label, (name, cfg, batch) in configurations().items():
         if only and label not in only and label != NARX_LABEL:
             continue
-        res = _time_fit(get_architecture(name), train, cfg, steps, batch)
-        out.append({"label": label, **res})
-    ref = next((r["ms_step"] for r in out if r["label"] == NARX_LABEL), float("nan"))
+        arch = get_architecture(name)
+        res = _time_fit(arch, train, cfg, steps, batch)
+        setups[label] = prepare_svi(arch, arch.training_data(train, cfg), cfg,
+                                    TrainConfig(batch_size=batch), seed=0)
+        out.append({"label": label, **res, "fit_ms_step": res["ms_step"]})
+    rounds = _interleaved_ms(setups, ROUNDS, STEPS_PER_ROUND)
+    ref = np.asarray(rounds[NARX_LABEL])
     for r in out:
-        r["x_narx"] = r["ms_step"] / ref
+        ms = np.asarray(rounds[r["label"]])
+        r["ms_step"], r["ms_step_min"] = float(np.median(ms)), float(np.min(ms))
+        r["x_narx"] = float(np.median(ms / ref))
+        r["rounds"] = len(ms)
     return out
 
 

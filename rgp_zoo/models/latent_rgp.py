@@ -577,6 +577,7 @@ class LatentRGP(SVIArchitecture):
                     L * D + exo.shape[-1] + feat.shape[-1],
                     D,
                     y.dtype,
+                    d_window=L * D,
                 )
                 h_steps, log_q = sample_recurrent(
                     net,

@@ -70,7 +70,7 @@ widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,6 +89,7 @@ __all__ = [
     "module_params",
     "nest_module_params",
     "observation_features",
+    "StepNetwork",
     "sample_recurrent",
     "step_network",
     "window_encoder",
@@ -307,15 +308,64 @@ def apply_window_encoder(
     return gaussian_head(raw, d_out, config.init_scale, config.min_scale)
 
 
+@dataclass(frozen=True)
+class StepNetwork:
+    """The step MLP with its first layer split at the recurrent inputs.
+
+    ``MLP([h̄_{t−1}, x_t])`` for the recurrent window ``h̄_{t−1} (…, d_window)`` and
+    the inputs known before the scan, ``x_t = [e_t, c_t]``: the first layer is
+    ``h̄_{t−1} K_h + (x_t K_x + b)``, so :meth:`static_projection` computes the
+    bracket for every step in one matrix product outside ``lax.scan``, and only
+    ``d_window`` of the first layer's inputs stay in the loop (its gradient
+    ``K̄_x = Σ_t x_tᵀ ḡ_t`` is then one product too, not a per-step accumulation).
+    Same weights (flax's ``hidden{i}``/``out`` ``Dense`` layout) and the same
+    function as the unsplit MLP, up to rounding.
+
+    Attributes:
+        params: the module's flax params (``{"hidden0": {"kernel", "bias"}, …}``).
+        d_window: width of the recurrent part of the input.
+    """
+
+    params: Mapping[str, Any]
+    d_window: int
+
+    @property
+    def _layers(self) -> list[str]:
+        hidden = sorted((k for k in self.params if k.startswith("hidden")),
+                        key=lambda k: int(k[len("hidden"):]))
+        return [*hidden, "out"]
+
+    def static_projection(self, x: jax.Array) -> jax.Array:
+        """``x K_x + b`` of the first layer for ``x (…, d_in − d_window)``."""
+        first = self.params[self._layers[0]]
+        return x @ first["kernel"][self.d_window:] + first["bias"]
+
+    def __call__(self, window: jax.Array, projected: jax.Array) -> jax.Array:
+        """``(…, 2 d_h)`` from ``window (…, d_window)`` and its step's projection."""
+        first, *rest = self._layers
+        x = window @ self.params[first]["kernel"][: self.d_window] + projected
+        for name in rest:
+            x = jnp.tanh(x) @ self.params[name]["kernel"] + self.params[name]["bias"]
+        return x
+
+
 def step_network(
-    name: str, config: RecognitionConfig, d_in: int, d_h: int, dtype: Any
-) -> Callable[[jax.Array], jax.Array]:
-    """Register the step MLP ``name``: ``[h̄_{t−1}, e_t, c_t] (…, d_in) → (…, 2d_h)``."""
+    name: str, config: RecognitionConfig, d_in: int, d_h: int, dtype: Any, *,
+    d_window: int,
+) -> StepNetwork:
+    """Register the step MLP ``name`` (``[h̄_{t−1}, e_t, c_t] (…, d_in) → (…, 2d_h)``).
+
+    Returns:
+        the split network over its registered weights (:class:`StepNetwork`).
+    """
     from numpyro.contrib.module import flax_module
 
-    return flax_module(
+    net = flax_module(
         name, _mlp(config.hidden, 2 * d_h, jnp.dtype(dtype).name), input_shape=(1, d_in)
     )
+    # Module.apply with a method returning the weights the closure was given
+    params = net(method=lambda module: module.variables["params"])
+    return StepNetwork(params=params, d_window=int(d_window))
 
 
 def forward_windows(y: jax.Array, mask: jax.Array, width: int) -> jax.Array:
@@ -372,7 +422,7 @@ def _std_normal_logpdf(eps: jax.Array) -> jax.Array:
 
 
 def sample_recurrent(
-    net: Callable[[jax.Array], jax.Array],
+    net: StepNetwork,
     key: jax.Array,
     window0: jax.Array,
     exo: jax.Array,
@@ -388,7 +438,9 @@ def sample_recurrent(
 
     Step ``t`` uses the noise ``ε_t ~ N(0, I)`` from ``fold_in(key, t)``, so the
     draws of the first ``T'`` steps do not depend on how far the subsequence is
-    padded.
+    padded. Everything that does not depend on the draws — the noise and the
+    first layer's product with ``[e_t, c_t]`` — is computed for all steps before
+    the scan, which carries only the latent window.
 
     Args:
         net: the step network (:func:`step_network`).
@@ -406,28 +458,23 @@ def sample_recurrent(
     Returns:
         ``h (B, T, d_h)`` and ``log q(h_t | …)`` per step ``(B, T)`` (0 where masked).
     """
-    T = exo.shape[1]
+    B, T = exo.shape[:2]
+    keys = jax.vmap(lambda t: jax.random.fold_in(key, t))(jnp.arange(T))
+    eps = jax.vmap(lambda k: jax.random.normal(k, (B, d_h), window0.dtype))(keys)
+    projected = net.static_projection(jnp.concatenate([exo, feat], axis=-1))
 
     def step(window, inputs):  # noqa: ANN001, ANN202
-        t, e_t, c_t, o_t = inputs
-        raw = net(jnp.concatenate([window, e_t, c_t], axis=-1))
-        mu, sigma = gaussian_head(raw, d_h, init_scale, min_scale)
-        mu = mu + o_t
-        eps = jax.random.normal(jax.random.fold_in(key, t), mu.shape, mu.dtype)
-        h_t = mu + sigma * eps
-        log_q = jnp.sum(_std_normal_logpdf(eps) - jnp.log(sigma), axis=-1)
+        p_t, o_t, eps_t = inputs
+        mu, sigma = gaussian_head(net(window, p_t), d_h, init_scale, min_scale)
+        h_t = mu + o_t + sigma * eps_t
         window = jnp.concatenate([h_t, window[:, : window.shape[1] - d_h]], axis=-1)
-        return window, (h_t, log_q)
+        return window, (h_t, sigma)
 
     if loc_offset is None:
         loc_offset = jnp.zeros(exo.shape[:2] + (d_h,), window0.dtype)
-    xs = (
-        jnp.arange(T),
-        jnp.swapaxes(exo, 0, 1),
-        jnp.swapaxes(feat, 0, 1),
-        jnp.swapaxes(loc_offset, 0, 1),
-    )
-    _, (h, log_q) = jax.lax.scan(step, window0, xs)
+    xs = (jnp.swapaxes(projected, 0, 1), jnp.swapaxes(loc_offset, 0, 1), eps)
+    _, (h, sigma) = jax.lax.scan(step, window0, xs)
+    log_q = jnp.sum(_std_normal_logpdf(eps) - jnp.log(sigma), axis=-1)  # (T, B)
     return jnp.swapaxes(h, 0, 1), jnp.swapaxes(log_q, 0, 1) * mask.astype(h.dtype)
 
 

@@ -18,13 +18,17 @@ from rgp_zoo.models.recognition import (
     module_params,
     nest_module_params,
     observation_features,
+    StepNetwork,
     sample_recurrent,
+    step_network,
     window_encoder,
 )
 
 
-def _linear_net(W: jax.Array):
-    return lambda x: x @ W
+def _linear_net(W: jax.Array, d_window: int) -> StepNetwork:
+    """A one-layer (linear) step network ``[h̄, x] @ W``."""
+    return StepNetwork(params={"out": {"kernel": W, "bias": jnp.zeros(W.shape[1])}},
+                       d_window=d_window)
 
 
 def test_gaussian_head_starts_at_the_initial_scale():
@@ -44,7 +48,7 @@ def test_recursive_draws_and_their_log_density():
     mask = jnp.ones((B, T))
     kw = {"d_h": D, "init_scale": 0.5, "min_scale": 1e-3}
     h, log_q = sample_recurrent(
-        _linear_net(W), jax.random.PRNGKey(1), window0, exo, feat, mask, **kw
+        _linear_net(W, L * D), jax.random.PRNGKey(1), window0, exo, feat, mask, **kw
     )
     assert h.shape == (B, T, D) and log_q.shape == (B, T)
     # teacher forcing: windows built from the draws themselves
@@ -55,10 +59,32 @@ def test_recursive_draws_and_their_log_density():
     for t in range(T):
         win = jnp.concatenate([hist[:, L + t - 1 - k] for k in range(L)], -1)
         mu, sigma = gaussian_head(
-            _linear_net(W)(jnp.concatenate([win, exo[:, t]], -1)), D, 0.5, 1e-3
+            jnp.concatenate([win, exo[:, t]], -1) @ W, D, 0.5, 1e-3
         )
         ref.append(jnp.sum(Normal(mu, sigma).log_prob(h[:, t]), -1))
     np.testing.assert_allclose(log_q, jnp.stack(ref, 1), rtol=1e-10)
+
+
+@pytest.mark.parametrize("hidden", [(5, 4), ()])
+def test_split_step_network_is_the_registered_mlp(hidden):
+    """The first layer split at the recurrent inputs computes the flax MLP itself."""
+    from rgp_zoo.models.recognition import _mlp
+
+    rng = np.random.default_rng(3)
+    d_window, d_static, d_h = 4, 3, 2
+    config = RecognitionConfig(hidden=hidden)
+    with handlers.seed(rng_seed=0):
+        net = step_network("rec", config, d_window + d_static, d_h, jnp.float64,
+                           d_window=d_window)
+    window = jnp.asarray(rng.standard_normal((6, d_window)))
+    static = jnp.asarray(rng.standard_normal((6, d_static)))
+    flax_net = _mlp(hidden, 2 * d_h, "float64")
+    want = flax_net.apply({"params": net.params}, jnp.concatenate([window, static], -1))
+    got = net(window, net.static_projection(static))
+    assert got.shape == (6, 2 * d_h)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    assert sorted(net.params) == sorted([f"hidden{i}" for i in range(len(hidden))]
+                                        + ["out"])
 
 
 def test_recursive_draws_do_not_depend_on_padding():
@@ -70,7 +96,7 @@ def test_recursive_draws_do_not_depend_on_padding():
     w0 = jnp.zeros((B, D))
     mask = jnp.concatenate([jnp.ones((B, T)), jnp.zeros((B, 3))], 1)
     h_pad, lq_pad = sample_recurrent(
-        _linear_net(W),
+        _linear_net(W, D),
         jax.random.PRNGKey(2),
         w0,
         exo,
@@ -79,7 +105,7 @@ def test_recursive_draws_do_not_depend_on_padding():
         **kw,
     )
     h, lq = sample_recurrent(
-        _linear_net(W),
+        _linear_net(W, D),
         jax.random.PRNGKey(2),
         w0,
         exo[:, :T],
