@@ -34,6 +34,15 @@ def _threads_line(t: dict) -> str:
     return ", ".join(f"`{k}={v}`" for k, v in t.items())
 
 
+def _cached_first_step(report: dict) -> str:
+    cc = report.get("compile_cache", {})
+    if cc.get("status") != "ok":
+        return ""
+    warm = max(r["warm_s"] for r in cc["rows"])
+    return (f"; from the persistent compile cache (below) the slowest first step "
+            f"takes {warm:.1f} s")
+
+
 def _target(ok: bool) -> str:
     return "met" if ok else "**not met**"
 
@@ -106,7 +115,12 @@ def render(report: dict) -> str:
         "the same estimator (`plain_loss` in the script); *peer ratio* = rgp_zoo / "
         "plain, the median of per-repeat ratios; *ELBO rel. diff* compares the two "
         "losses at identical parameters and inputs. *compile s* is the first call "
-        "less one median step (trace + compile).",
+        "less one median step (trace + compile). With full q(u) the `P·M³` "
+        "variance term goes through `rgp_zoo.gp.linalg.quadratic_traces` (one "
+        "product forward, one more in its hand-written reverse pass); the plain "
+        "step keeps the einsum an expert would write, whose autodiff takes three "
+        "products and three strided copies of the factors, which is why the peer "
+        "ratio of the analytic rows is below 1.",
         "",
         step_table(rows, ceil),
         "",
@@ -368,7 +382,26 @@ def render(report: dict) -> str:
             latent_table(lat["rows"]),
             "",
             f"Target ≤ 2x NARX: worst {narx:.2f}x ({_target(narx <= 2)}); compile "
-            f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)}).",
+            f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)})" + _cached_first_step(report)
+            + ".",
+            "",
+        ]
+
+    cc = report.get("compile_cache", {})
+    if cc.get("status") == "ok":
+        from perf_svi import compile_cache_table  # noqa: PLC0415
+
+        lines += [
+            "## Compile cache",
+            "",
+            "The first step of a fit (trace and XLA compile) in two fresh processes "
+            "that share one empty persistent cache (`rgp_zoo.enable_compilation_cache"
+            "()`, which `python -m rgp_zoo.bench run` calls, so its worker processes "
+            "compile each distinct step once per machine; `RGP_ZOO_COMPILE_CACHE=off` "
+            "disables it): the first process fills the cache, the second loads from "
+            "it. The other tables on this page are measured without the cache.",
+            "",
+            compile_cache_table(cc),
             "",
         ]
 

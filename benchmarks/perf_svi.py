@@ -38,6 +38,9 @@ ratio measured in the same process, steps interleaved):
 * **latent** - ms per SVI step and compile time of the latent RGP (D_h = 2) and
   GP-SSM at thesis sizes next to GP-NARX at equal M and batch
   (``benchmarks/perf_latent.py``).
+* **compile_cache** - the first step (trace + compile) of GP-NARX, latent RGP and
+  GP-SSM fits in two fresh processes sharing an empty persistent compile cache
+  (:func:`rgp_zoo.enable_compilation_cache`): the first fills it, the second loads.
 * **peer** - GPJax's SVGP on the same problems when ``gpjax`` is importable
   (``pip install .[peer]``), with an ELBO agreement check at identical parameters.
 """
@@ -76,6 +79,7 @@ PARTS = (
     "scaling",
     "precision",
     "latent",
+    "compile_cache",
     "skeleton",
     "peer",
 )
@@ -908,6 +912,49 @@ def _latent_worker(task: dict) -> dict:
 
 WORKERS["latent"] = _latent_worker
 
+CACHE_ROWS = ("gp_narx (B = 500 windows)", "latent_rgp 4.2a (gru)", "gp_ssm D_x=64")
+
+
+def _cache_worker(task: dict) -> dict:
+    """Fit the rows once with the persistent compile cache at ``task['dir']``."""
+    import rgp_zoo
+    from perf_latent import D_U, D_Y, _data, _time_fit, configurations  # noqa: PLC0415
+    from rgp_zoo.models import get_architecture
+
+    _set_precision("f64")
+    rgp_zoo.enable_compilation_cache(task["dir"])
+    train = _data(4, 300, D_Y, D_U)
+    out = {}
+    for label in CACHE_ROWS:
+        name, cfg, batch = configurations()[label]
+        out[label] = _time_fit(get_architecture(name), train, cfg, 50, batch)["compile_s"]
+    return out
+
+
+WORKERS["cache_fit"] = _cache_worker
+
+
+def compile_cache_comparison() -> dict:
+    """First-step seconds of fresh processes: empty cache, then the filled one."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        runs = [run_worker("cache_fit", {"dir": folder}, 600) for _ in range(2)]
+    if any(r["status"] != "ok" for r in runs):
+        return {"status": "failed", "runs": runs}
+    cold, warm = (r["result"] for r in runs)
+    return {"status": "ok", "rows": [
+        {"label": k, "cold_s": cold[k], "warm_s": warm[k]} for k in CACHE_ROWS
+    ]}
+
+
+def compile_cache_table(res: dict) -> str:
+    """Markdown table of :func:`compile_cache_comparison`."""
+    return _fmt_table(
+        ["configuration", "first step, empty cache (s)", "first step, cached (s)"],
+        [[r["label"], f"{r['cold_s']:.2f}", f"{r['warm_s']:.2f}"] for r in res["rows"]],
+    )
+
 
 def _skeleton_worker(task: dict) -> dict:
     from perf_skeleton import measure  # noqa: PLC0415 - beside this file
@@ -1407,6 +1454,12 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             print(f"\nlatent: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
+
+    if "compile_cache" not in skip:
+        report["compile_cache"] = compile_cache_comparison()
+        if report["compile_cache"]["status"] == "ok":
+            print("\ncompile cache (fresh processes, first step incl. compile):")
+            print(compile_cache_table(report["compile_cache"]))
 
     if "skeleton" not in skip:
         r = run_worker("skeleton", {"reps": 10 if mode == "quick" else 30}, 900, env)

@@ -3,12 +3,18 @@
 Float64 is *not* switched on here (no import-time side effects): the CLI, the
 test session and the benchmark scripts call the program-entry settings of
 :mod:`rgp_zoo.runtime` (:func:`enable_x64`, :func:`limit_blas_threads`,
-:func:`tune_allocator`).
+:func:`tune_allocator`, :func:`enable_compilation_cache`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
 
-from rgp_zoo.runtime import allocator_settings, enable_x64, limit_blas_threads, tune_allocator
+from rgp_zoo.runtime import (
+    allocator_settings,
+    enable_compilation_cache,
+    enable_x64,
+    limit_blas_threads,
+    tune_allocator,
+)
 
 try:
     __version__ = version("rgp_zoo")
@@ -18,6 +24,7 @@ except PackageNotFoundError:  # running from a source tree without install
 __all__ = [
     "__version__",
     "allocator_settings",
+    "enable_compilation_cache",
     "enable_x64",
     "limit_blas_threads",
     "tune_allocator",

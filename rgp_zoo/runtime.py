@@ -1,4 +1,4 @@
-"""Process settings for program entry: float64, BLAS threads, the heap allocator.
+"""Process settings for program entry: float64, BLAS threads, heap, compile cache.
 
 None of these runs at import (no import-time side effects): the CLI, the test
 session and the benchmark scripts call them once, before the first computation,
@@ -10,8 +10,15 @@ from __future__ import annotations
 import ctypes
 import os
 import platform
+from pathlib import Path
 
-__all__ = ["allocator_settings", "enable_x64", "limit_blas_threads", "tune_allocator"]
+__all__ = [
+    "allocator_settings",
+    "enable_compilation_cache",
+    "enable_x64",
+    "limit_blas_threads",
+    "tune_allocator",
+]
 
 #: glibc ``mallopt`` parameters (``<malloc.h>``)
 _M_TRIM_THRESHOLD = -1
@@ -100,3 +107,54 @@ def allocator_settings() -> dict[str, str]:
     for key in (*_GLIBC_ENV, "GLIBC_TUNABLES"):
         out[key] = os.environ.get(key, "(unset)")
     return out
+
+
+#: set to ``off`` to compile every process afresh
+CACHE_OPT_OUT = "RGP_ZOO_COMPILE_CACHE"
+#: programs that compile faster than this are not written to the cache (s)
+CACHE_MIN_COMPILE_S = 1.0
+
+
+def default_cache_dir() -> Path:
+    """``$RGP_ZOO_CACHE_DIR``, else ``$XDG_CACHE_HOME/rgp_zoo/xla`` (``~/.cache``)."""
+    explicit = os.environ.get("RGP_ZOO_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "rgp_zoo" / "xla"
+
+
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
+    """Keep compiled XLA programs on disk, so a later process loads them.
+
+    A latent-RGP step takes 11-15 s to compile on the 2-core machines, and the
+    benchmark harness fits every task in a fresh worker process; with the cache
+    only the first process that meets a (model, shapes, options) combination
+    compiles it (``docs/performance.md``, *Compile cache*). JAX's persistent
+    cache is keyed on the program, the backend and the JAX version, so an entry
+    is never used for a different computation. Programs that compile in under
+    :data:`CACHE_MIN_COMPILE_S` are not stored. Call at program entry, before the
+    first compilation.
+
+    The cache is trusted code: the directory is created private (``0700``); do
+    not point it at a folder others can write. ``RGP_ZOO_COMPILE_CACHE=off``
+    disables it.
+
+    Args:
+        path: the cache folder; default :func:`default_cache_dir`.
+
+    Returns:
+        the folder in use, or ``None`` when disabled.
+    """
+    if os.environ.get(CACHE_OPT_OUT, "").lower() == "off":
+        return None
+    import jax
+
+    folder = Path(path) if path is not None else default_cache_dir()
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    # spawned workers (the benchmark's process pool) read these when JAX starts
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = str(folder)
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(CACHE_MIN_COMPILE_S)
+    return folder

@@ -14,6 +14,9 @@ from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import get_architecture
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# the CLI's persistent compile cache would write into the user's home from tests
+# (tests/test_runtime.py checks it in subprocesses with their own folders)
+os.environ.setdefault("RGP_ZOO_COMPILE_CACHE", "off")
 
 
 def pytest_configure(config: pytest.Config) -> None:  # noqa: D103

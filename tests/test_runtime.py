@@ -62,3 +62,36 @@ def test_the_test_session_runs_with_the_settings_it_reports():
     assert settings["status"] != "default (tune_allocator not called)"  # conftest called it
     assert set(settings) == {"status", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
                              "GLIBC_TUNABLES"}
+
+
+CACHE_PROBE = (
+    "import json, sys, jax, jax.numpy as jnp, rgp_zoo; "
+    "folder = rgp_zoo.enable_compilation_cache(sys.argv[1] if len(sys.argv) > 1 else None); "
+    "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0); "
+    "jax.jit(lambda x: jnp.sin(x) @ x.T)(jnp.ones((8, 8))).block_until_ready(); "
+    "print(json.dumps({'folder': None if folder is None else str(folder), "
+    "'config': jax.config.jax_compilation_cache_dir}))"
+)
+
+
+def _cache_probe(args: list[str], **env: str) -> dict:
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("RGP_ZOO_COMPILE_CACHE", "RGP_ZOO_CACHE_DIR", "XDG_CACHE_HOME")}
+    out = subprocess.run([sys.executable, "-c", CACHE_PROBE, *args], env={**base, **env},
+                         capture_output=True, text=True, check=True, timeout=120)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_compilation_cache_writes_programs_to_a_private_folder(tmp_path):
+    folder = tmp_path / "xla"
+    got = _cache_probe([str(folder)])
+    assert got["folder"] == got["config"] == str(folder)
+    assert folder.stat().st_mode & 0o777 == 0o700
+    assert any(folder.iterdir())  # the jitted program was stored
+
+
+def test_compilation_cache_default_folder_and_opt_out(tmp_path):
+    got = _cache_probe([], XDG_CACHE_HOME=str(tmp_path))
+    assert got["folder"] == str(tmp_path / "rgp_zoo" / "xla")
+    off = _cache_probe([], RGP_ZOO_COMPILE_CACHE="off", XDG_CACHE_HOME=str(tmp_path / "x"))
+    assert off["folder"] is None and not (tmp_path / "x").exists()

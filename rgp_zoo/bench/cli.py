@@ -287,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv or ["run"])
     if args.command == "run" and not getattr(args, "float32", False):
         rgp_zoo.enable_x64()
+    if args.command == "run":
+        rgp_zoo.enable_compilation_cache()  # workers load steps compiled before
     try:
         if args.command == "run":
             return _cmd_run(args)
