@@ -17,13 +17,14 @@ from perf_svi import SCHEDULER_FIX, allocator_table, floor_flops, step_table  # 
 
 
 def _updated_line(report: dict) -> str:
-    up = report.get("updated")
-    if not up:
-        return ""
-    return (
+    ups = report.get("updated") or []
+    ups = [ups] if isinstance(ups, dict) else ups
+    lines = [
         f"Re-measured afterwards with `{up['command']}`: {', '.join(up['parts'])} "
-        f"(load {up['load_start']} → {up['load_end']}).\n"
-    )
+        f"(load {up['load_start']} → {up['load_end']})."
+        for up in ups
+    ]
+    return "\n\n".join(lines) + "\n" if lines else ""
 
 
 def _floor_gflop(sc: dict, r: dict) -> float:

@@ -1509,12 +1509,18 @@ def main(argv: list[str] | None = None) -> int:
         for part in measured:
             if part in report:
                 old_report[part] = report[part]
-        old_report["updated"] = {
+        # one entry per re-measured part: the latest command that measured it
+        updates = old_report.get("updated") or []
+        updates = [updates] if isinstance(updates, dict) else updates
+        entry = {
             "parts": sorted(measured),
             "command": report["command"],
             "load_start": report["load_start"],
             "load_end": report["load_end"],
         }
+        for up in updates:
+            up["parts"] = [x for x in up["parts"] if x not in measured]
+        old_report["updated"] = [up for up in updates if up["parts"]] + [entry]
         if "plots" in report:
             old_report["plots"] = report["plots"]
         report = old_report
