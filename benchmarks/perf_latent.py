@@ -31,6 +31,7 @@ import platform
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 
@@ -166,14 +167,15 @@ def _interleaved_ms(setups: dict[str, object], rounds: int, steps: int) -> dict[
     after another are not comparable; within a round every row sees the same
     conditions, and the per-round ratios are what ``x NARX`` reports.
     """
-    from rgp_zoo.infer.fit import _freeze_mask, batch_schedule
+    from rgp_zoo.infer.fit import batch_schedule
 
     state = {}
     for label, setup in setups.items():
         sched = batch_schedule(setup.n_total, setup.batch_size, rounds * steps, 1)
         keys = np.asarray(jax.random.split(jax.random.PRNGKey(1), rounds * steps))
-        state[label] = [setup.uparams, setup.opt_state, sched, keys,
-                        _freeze_mask(setup.uparams, ())]
+        # no frozen sites; weak-typed like fit_svi's mask, so the cached step is reused
+        train_all = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
+        state[label] = [setup.uparams, setup.opt_state, sched, keys, train_all]
     out: dict[str, list[float]] = {label: [] for label in setups}
     for r in range(rounds):
         for label, setup in setups.items():

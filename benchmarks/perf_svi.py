@@ -158,6 +158,8 @@ def floor_flops(
 
 def thread_settings() -> dict[str, str]:
     """Thread and allocator environment of this process (recorded with every table)."""
+    from rgp_zoo.runtime import TUNED_MALLOC_ENV
+
     keys = (
         "XLA_FLAGS",
         "OPENBLAS_NUM_THREADS",
@@ -165,8 +167,7 @@ def thread_settings() -> dict[str, str]:
         "MKL_NUM_THREADS",
         "JAX_PLATFORMS",
         "JAX_ENABLE_X64",
-        "MALLOC_MMAP_THRESHOLD_",
-        "MALLOC_TRIM_THRESHOLD_",
+        *TUNED_MALLOC_ENV,
     )
     out = {k: os.environ.get(k, "(unset)") for k in keys}
     try:
@@ -1015,27 +1016,22 @@ ALLOCATOR_ROUNDS = 2
 
 def _default_allocator_env(env: dict) -> dict:
     """``env`` with glibc's malloc left at its defaults (for the comparison runs)."""
-    for key in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "GLIBC_TUNABLES"):
+    from rgp_zoo.runtime import GLIBC_MALLOC_VARIABLES, OPT_OUT
+
+    for key in GLIBC_MALLOC_VARIABLES:
         env.pop(key, None)
-    env["RGP_ZOO_MALLOC"] = "default"
+    env[OPT_OUT] = "default"
     return env
 
 
 def allocator_comparison(reps: int) -> dict:
     """Mocap-size steps under glibc's defaults and tuned, alternated in subprocesses."""
-    import rgp_zoo
+    from rgp_zoo.runtime import OPT_OUT, TUNED_MALLOC_ENV
 
-    tuned_env = dict(os.environ)
-    tuned_env.pop("RGP_ZOO_MALLOC", None)
-    tuned_env.update(
-        {k: v for k, v in rgp_zoo.allocator_settings().items() if k.startswith("MALLOC")}
-    )
-    if "MALLOC_MMAP_THRESHOLD_" not in os.environ:  # --allocator default
-        from rgp_zoo.runtime import MMAP_THRESHOLD, TRIM_THRESHOLD
-
-        tuned_env["MALLOC_MMAP_THRESHOLD_"] = str(MMAP_THRESHOLD)
-        tuned_env["MALLOC_TRIM_THRESHOLD_"] = str(TRIM_THRESHOLD)
-    envs = {"default": _default_allocator_env(dict(os.environ)), "tuned": tuned_env}
+    default_env = _default_allocator_env(dict(os.environ))
+    tuned_env = {k: v for k, v in default_env.items() if k != OPT_OUT}
+    tuned_env.update(TUNED_MALLOC_ENV)
+    envs = {"default": default_env, "tuned": tuned_env}
     configs = [
         _cfg(*MOCAP, "f64"),
         _cfg(*MOCAP, "f64", "sampled_u"),
@@ -1071,7 +1067,7 @@ def allocator_comparison(reps: int) -> dict:
                      "default_ms": d, "tuned_ms": t, "runs": len(med["tuned"]),
                      "speedup": d / t})
     return {"rows": rows, "rounds": ALLOCATOR_ROUNDS, "load": load_average(),
-            "tuned_env": {k: tuned_env[k] for k in tuned_env if k.startswith("MALLOC")}}
+            "tuned_env": TUNED_MALLOC_ENV}
 
 
 def allocator_table(res: dict) -> str:

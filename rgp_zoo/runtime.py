@@ -29,10 +29,13 @@ MMAP_THRESHOLD = 1 << 30
 TRIM_THRESHOLD = (1 << 31) - 1
 #: set to ``default`` to leave the C library's allocator as it is
 OPT_OUT = "RGP_ZOO_MALLOC"
-_GLIBC_ENV = {
-    "MALLOC_MMAP_THRESHOLD_": MMAP_THRESHOLD,
-    "MALLOC_TRIM_THRESHOLD_": TRIM_THRESHOLD,
+#: the environment that gives a new process the same heap settings (glibc reads it at start)
+TUNED_MALLOC_ENV = {
+    "MALLOC_MMAP_THRESHOLD_": str(MMAP_THRESHOLD),
+    "MALLOC_TRIM_THRESHOLD_": str(TRIM_THRESHOLD),
 }
+#: every variable through which the environment can set glibc's malloc
+GLIBC_MALLOC_VARIABLES = (*TUNED_MALLOC_ENV, "GLIBC_TUNABLES")
 _state: dict[str, str] = {}
 
 
@@ -57,7 +60,7 @@ def limit_blas_threads(n: int = 1) -> None:
 
 
 def _user_set_glibc_malloc() -> bool:
-    return "GLIBC_TUNABLES" in os.environ or any(k in os.environ for k in _GLIBC_ENV)
+    return any(k in os.environ for k in GLIBC_MALLOC_VARIABLES)
 
 
 def tune_allocator() -> dict[str, str]:
@@ -93,8 +96,7 @@ def tune_allocator() -> dict[str, str]:
         ok = libc.mallopt(_M_MMAP_THRESHOLD, ctypes.c_int(MMAP_THRESHOLD)) == 1
         ok &= libc.mallopt(_M_TRIM_THRESHOLD, ctypes.c_int(TRIM_THRESHOLD)) == 1
         if ok:
-            for key, value in _GLIBC_ENV.items():
-                os.environ[key] = str(value)
+            os.environ.update(TUNED_MALLOC_ENV)
             _state["status"] = "tuned"
         else:  # pragma: no cover - an older glibc that rejects the values
             _state["status"] = "default (mallopt refused)"
@@ -104,7 +106,7 @@ def tune_allocator() -> dict[str, str]:
 def allocator_settings() -> dict[str, str]:
     """What :func:`tune_allocator` did and the glibc settings now in force."""
     out = {"status": _state.get("status", "default (tune_allocator not called)")}
-    for key in (*_GLIBC_ENV, "GLIBC_TUNABLES"):
+    for key in GLIBC_MALLOC_VARIABLES:
         out[key] = os.environ.get(key, "(unset)")
     return out
 

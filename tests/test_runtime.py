@@ -1,4 +1,4 @@
-"""Program-entry settings of rgp_zoo.runtime: the allocator tuning and its opt-outs."""
+"""Program-entry settings of rgp_zoo.runtime: allocator tuning, compile cache, opt-outs."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import sys
 import pytest
 
 import rgp_zoo
-from rgp_zoo.runtime import MMAP_THRESHOLD, TRIM_THRESHOLD
+from rgp_zoo.runtime import GLIBC_MALLOC_VARIABLES, MMAP_THRESHOLD, TRIM_THRESHOLD
 
 glibc = pytest.mark.skipif(
     platform.system() != "Linux" or platform.libc_ver()[0] != "glibc",
@@ -24,13 +24,17 @@ PROBE = (
 )
 
 
-def _probe(**env: str) -> dict:
-    """``tune_allocator`` twice in a fresh interpreter with a clean malloc environment."""
-    base = {k: v for k, v in os.environ.items()
-            if not k.startswith("MALLOC_") and k not in ("GLIBC_TUNABLES", "RGP_ZOO_MALLOC")}
-    out = subprocess.run([sys.executable, "-c", PROBE], env={**base, **env},
+def _run_probe(code: str, args: list[str], drop: tuple[str, ...], env: dict) -> dict:
+    """Last JSON line printed by ``code`` in a fresh interpreter without ``drop``."""
+    base = {k: v for k, v in os.environ.items() if k not in drop}
+    out = subprocess.run([sys.executable, "-c", code, *args], env={**base, **env},
                          capture_output=True, text=True, check=True, timeout=120)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _probe(**env: str) -> dict:
+    """``tune_allocator`` twice in a fresh interpreter with a clean malloc environment."""
+    return _run_probe(PROBE, [], (*GLIBC_MALLOC_VARIABLES, "RGP_ZOO_MALLOC"), env)
 
 
 @glibc
@@ -75,11 +79,8 @@ CACHE_PROBE = (
 
 
 def _cache_probe(args: list[str], **env: str) -> dict:
-    base = {k: v for k, v in os.environ.items()
-            if k not in ("RGP_ZOO_COMPILE_CACHE", "RGP_ZOO_CACHE_DIR", "XDG_CACHE_HOME")}
-    out = subprocess.run([sys.executable, "-c", CACHE_PROBE, *args], env={**base, **env},
-                         capture_output=True, text=True, check=True, timeout=120)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    drop = ("RGP_ZOO_COMPILE_CACHE", "RGP_ZOO_CACHE_DIR", "XDG_CACHE_HOME")
+    return _run_probe(CACHE_PROBE, args, drop, env)
 
 
 def test_compilation_cache_writes_programs_to_a_private_folder(tmp_path):
