@@ -340,6 +340,17 @@ class StepNetwork:
         first = self.params[self._layers[0]]
         return x @ first["kernel"][self.d_window:] + first["bias"]
 
+    def recurrent_weights(self) -> tuple[jax.Array, tuple[tuple[jax.Array, ...], ...]]:
+        """The weights used inside the loop.
+
+        Returns:
+            the first layer's window rows ``(d_window, H_0)`` and the
+            ``(kernel, bias)`` of every later layer.
+        """
+        first, *rest = self._layers
+        later = tuple((self.params[n]["kernel"], self.params[n]["bias"]) for n in rest)
+        return self.params[first]["kernel"][: self.d_window], later
+
     def __call__(self, window: jax.Array, projected: jax.Array) -> jax.Array:
         """``(…, 2 d_h)`` from ``window (…, d_window)`` and its step's projection."""
         first, *rest = self._layers
@@ -440,7 +451,8 @@ def sample_recurrent(
     draws of the first ``T'`` steps do not depend on how far the subsequence is
     padded. Everything that does not depend on the draws — the noise and the
     first layer's product with ``[e_t, c_t]`` — is computed for all steps before
-    the scan, which carries only the latent window.
+    the scan, which carries only the latent window. The scan has a hand-written
+    reverse pass (:func:`_recurrence`).
 
     Args:
         net: the step network (:func:`step_network`).
@@ -462,20 +474,100 @@ def sample_recurrent(
     keys = jax.vmap(lambda t: jax.random.fold_in(key, t))(jnp.arange(T))
     eps = jax.vmap(lambda k: jax.random.normal(k, (B, d_h), window0.dtype))(keys)
     projected = net.static_projection(jnp.concatenate([exo, feat], axis=-1))
+    if loc_offset is None:
+        loc_offset = jnp.zeros(exo.shape[:2] + (d_h,), window0.dtype)
+    kernel_h, layers = net.recurrent_weights()
+    h, sigma = _recurrence(
+        (int(d_h), float(init_scale), float(min_scale)),
+        kernel_h,
+        layers,
+        window0,
+        jnp.swapaxes(projected, 0, 1),
+        jnp.swapaxes(loc_offset, 0, 1),
+        eps,
+    )
+    log_q = jnp.sum(_std_normal_logpdf(eps) - jnp.log(sigma), axis=-1)  # (T, B)
+    return jnp.swapaxes(h, 0, 1), jnp.swapaxes(log_q, 0, 1) * mask.astype(h.dtype)
+
+
+def _recurrence_scan(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
+    """The forward scan; per step also the residuals the reverse pass reads."""
+    d_h, init_scale, min_scale = head
+    shift = float(np.log(np.expm1(init_scale - min_scale)))
 
     def step(window, inputs):  # noqa: ANN001, ANN202
         p_t, o_t, eps_t = inputs
-        mu, sigma = gaussian_head(net(window, p_t), d_h, init_scale, min_scale)
-        h_t = mu + o_t + sigma * eps_t
-        window = jnp.concatenate([h_t, window[:, : window.shape[1] - d_h]], axis=-1)
-        return window, (h_t, sigma)
+        x = window @ kernel_h + p_t
+        acts = []
+        for kernel, bias in layers:
+            a = jnp.tanh(x)
+            acts.append(a)
+            x = a @ kernel + bias
+        z = x[:, d_h:] + shift
+        sigma = min_scale + jax.nn.softplus(z)
+        h_t = x[:, :d_h] + o_t + sigma * eps_t
+        new = jnp.concatenate([h_t, window[:, : window.shape[1] - d_h]], axis=-1)
+        return new, (h_t, sigma, window, tuple(acts), jax.nn.sigmoid(z))
 
-    if loc_offset is None:
-        loc_offset = jnp.zeros(exo.shape[:2] + (d_h,), window0.dtype)
-    xs = (jnp.swapaxes(projected, 0, 1), jnp.swapaxes(loc_offset, 0, 1), eps)
-    _, (h, sigma) = jax.lax.scan(step, window0, xs)
-    log_q = jnp.sum(_std_normal_logpdf(eps) - jnp.log(sigma), axis=-1)  # (T, B)
-    return jnp.swapaxes(h, 0, 1), jnp.swapaxes(log_q, 0, 1) * mask.astype(h.dtype)
+    _, out = jax.lax.scan(step, window0, (projected, offset, eps))
+    return out
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0,))
+def _recurrence(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
+    """``h (T, B, d_h)`` and ``σ (T, B, d_h)`` of the recursive draws.
+
+    ``head = (d_h, init_scale, min_scale)``; ``kernel_h (L·d_h, H_0)`` the first
+    layer's rows for the window, ``layers`` the ``(kernel, bias)`` pairs after the
+    first; ``projected (T, B, H_0)``, ``offset`` and ``eps (T, B, d_h)``
+    time-major. The reverse pass is hand-written: a reverse scan carrying only the
+    window's cotangent ``(B, L·d_h)`` and emitting each step's pre-activation
+    cotangents, from which every weight gradient is one product over all ``(t, b)``
+    after the loop (autodiff accumulates a per-step product per layer in the loop).
+    """
+    h, sigma, *_ = _recurrence_scan(head, kernel_h, layers, window0, projected,
+                                    offset, eps)
+    return h, sigma
+
+
+def _recurrence_fwd(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
+    h, sigma, windows, acts, dsoft = _recurrence_scan(
+        head, kernel_h, layers, window0, projected, offset, eps
+    )
+    return (h, sigma), (kernel_h, layers, windows, acts, dsoft, sigma, eps)
+
+
+def _recurrence_bwd(head, residuals, cotangents):  # noqa: ANN001, ANN202
+    d_h = head[0]
+    kernel_h, layers, windows, acts, dsoft, sigma, eps = residuals
+    g_h, g_sigma = cotangents
+
+    def back(g_window, inputs):  # noqa: ANN001, ANN202
+        gh_t, gs_t, eps_t, dsoft_t, acts_t = inputs
+        g_loc = gh_t + g_window[:, :d_h]  # h_t is also the window's first entry
+        g_pre = jnp.concatenate([g_loc, (g_loc * eps_t + gs_t) * dsoft_t], axis=-1)
+        g_layers = []
+        for (kernel, _), a in zip(reversed(layers), reversed(acts_t)):
+            g_layers.append(g_pre)
+            g_pre = (g_pre @ kernel.T) * (1.0 - a * a)
+        g_prev = g_pre @ kernel_h.T + jnp.concatenate(
+            [g_window[:, d_h:], jnp.zeros_like(g_window[:, :d_h])], axis=-1
+        )
+        return g_prev, (g_pre, tuple(reversed(g_layers)), g_loc)
+
+    g_window0, (g_first, g_layers, g_loc) = jax.lax.scan(
+        back, jnp.zeros_like(windows[0]), (g_h, g_sigma, eps, dsoft, acts),
+        reverse=True,
+    )
+    g_kernel_h = jnp.einsum("tbi,tbj->ij", windows, g_first)
+    g_weights = tuple(
+        (jnp.einsum("tbi,tbj->ij", a, g), jnp.sum(g, axis=(0, 1)))
+        for a, g in zip(acts, g_layers)
+    )
+    return g_kernel_h, g_weights, g_window0, g_first, g_loc, g_loc * sigma
+
+
+_recurrence.defvjp(_recurrence_fwd, _recurrence_bwd)
 
 
 def gaussian_draw(

@@ -87,6 +87,75 @@ def test_split_step_network_is_the_registered_mlp(hidden):
                                         + ["out"])
 
 
+def _recurrence_loss_inputs(hidden, L, seed=4):
+    """A step network with ``hidden`` layers and inputs of a small recursion."""
+    rng = np.random.default_rng(seed)
+    B, T, d_h, d_static = 3, 6, 2, 3
+    config = RecognitionConfig(hidden=hidden)
+    with handlers.seed(rng_seed=seed):
+        net = step_network("rec", config, L * d_h + d_static, d_h, jnp.float64,
+                           d_window=L * d_h)
+    # weights of order one, so every term of the gradient is exercised
+    params = jax.tree.map(lambda w: jnp.asarray(rng.normal(0, 0.5, w.shape)),
+                          net.params)
+    inputs = {
+        "window0": jnp.asarray(rng.standard_normal((B, L * d_h))),
+        "exo": jnp.asarray(rng.standard_normal((B, T, d_static))),
+        "offset": jnp.asarray(0.1 * rng.standard_normal((B, T, d_h))),
+    }
+    return params, inputs, L * d_h, d_h
+
+
+def _recurrence_loss(params, inputs, d_window, d_h, *, autodiff_reference):
+    """A loss reading every output of the sampler: h (cubed) and log q."""
+    from rgp_zoo.models import recognition
+
+    net = StepNetwork(params=params, d_window=d_window)
+    kw = {"d_h": d_h, "init_scale": 0.4, "min_scale": 1e-3}
+    exo = inputs["exo"]
+    if autodiff_reference:  # the same forward scan, differentiated by JAX
+        B, T = exo.shape[:2]
+        eps = jax.vmap(lambda k: jax.random.normal(k, (B, d_h)))(
+            jax.vmap(lambda t: jax.random.fold_in(jax.random.PRNGKey(5), t))(
+                jnp.arange(T)))
+        kernel_h, layers = net.recurrent_weights()
+        h, sigma, *_ = recognition._recurrence_scan(
+            (d_h, 0.4, 1e-3), kernel_h, layers, inputs["window0"],
+            jnp.swapaxes(net.static_projection(exo), 0, 1),
+            jnp.swapaxes(inputs["offset"], 0, 1), eps)
+        log_q = jnp.sum(-0.5 * (eps**2 + jnp.log(2 * jnp.pi)) - jnp.log(sigma), -1)
+        h, log_q = jnp.swapaxes(h, 0, 1), jnp.swapaxes(log_q, 0, 1)
+    else:
+        h, log_q = sample_recurrent(
+            net, jax.random.PRNGKey(5), inputs["window0"], exo,
+            jnp.zeros(exo.shape[:2] + (0,)), jnp.ones(exo.shape[:2]),
+            loc_offset=inputs["offset"], **kw)
+    return jnp.sum(h**3) + jnp.sum(jnp.sin(log_q))
+
+
+@pytest.mark.parametrize(("hidden", "L"), [((6, 5), 3), ((), 1), ((4,), 2)])
+def test_recurrence_reverse_pass_equals_autodiff(hidden, L):
+    """The hand-written reverse pass equals JAX's autodiff of the same scan."""
+    params, inputs, d_window, d_h = _recurrence_loss_inputs(hidden, L)
+    args = (params, inputs, d_window, d_h)
+    mine = jax.grad(_recurrence_loss, argnums=(0, 1))(*args, autodiff_reference=False)
+    ref = jax.grad(_recurrence_loss, argnums=(0, 1))(*args, autodiff_reference=True)
+    np.testing.assert_allclose(
+        _recurrence_loss(*args, autodiff_reference=False),
+        _recurrence_loss(*args, autodiff_reference=True), rtol=1e-12)
+    for got, want in zip(jax.tree.leaves(mine), jax.tree.leaves(ref)):
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_recurrence_reverse_pass_against_finite_differences():
+    from jax.test_util import check_grads
+
+    params, inputs, d_window, d_h = _recurrence_loss_inputs((5, 4), 2)
+    check_grads(
+        lambda p, x: _recurrence_loss(p, x, d_window, d_h, autodiff_reference=False),
+        (params, inputs), order=1, modes=["rev"], eps=1e-6, atol=1e-6, rtol=1e-6)
+
+
 def test_recursive_draws_do_not_depend_on_padding():
     rng = np.random.default_rng(1)
     B, T, D = 2, 5, 1
