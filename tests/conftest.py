@@ -29,6 +29,14 @@ def pytest_configure(config: pytest.Config) -> None:  # noqa: D103
     rgp_zoo.tune_allocator()  # freed buffers stay mapped (rgp_zoo.runtime)
 
 
+MAX_TEST_WORKERS = 4  # a worker peaks at about 2.5 GB (measured, 2-worker run)
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: one worker per core, at most :data:`MAX_TEST_WORKERS`."""
+    return max(1, min(os.cpu_count() or 1, MAX_TEST_WORKERS))
+
+
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
 
