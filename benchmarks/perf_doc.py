@@ -7,6 +7,7 @@ without running anything; ``perf_svi.py`` calls :func:`write_doc` after a run.
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -33,6 +34,24 @@ def _floor_gflop(sc: dict, r: dict) -> float:
 
 def _threads_line(t: dict) -> str:
     return ", ".join(f"`{k}={v}`" for k, v in t.items())
+
+
+def _anatomy_summary(rows: list[dict]) -> str:
+    """What the compile-anatomy table says about the 5 s compile target."""
+    per = [1000.0 * r["step"]["compile_s"] / max(r["step"]["fusions"], 1) for r in rows]
+    budget = int(5000.0 / statistics.median(per))
+    latent = [r for r in rows if r["label"].startswith("latent")] or rows
+    loss = [r["loss"]["fusions"] for r in latent]
+    grad = [r["loss + grad"]["fusions"] - r["loss"]["fusions"] for r in latent]
+    adam = [(r["step"]["fusions"] - r["loss + grad"]["fusions"]) / r["leaves"]
+            for r in rows]
+    return (
+        f"XLA's compile time is close to proportional to the fused kernels: "
+        f"{min(per):.0f}–{max(per):.0f} ms per fusion on this machine, so a 5 s "
+        f"compile allows about {budget} of them. The latent rows' loss alone has "
+        f"{min(loss)}–{max(loss)}, its gradient adds {min(grad)}–{max(grad)}, and "
+        f"Adam {min(adam):.1f}–{max(adam):.1f} per parameter array."
+    )
 
 
 def _cached_first_step(report: dict) -> str:
@@ -385,6 +404,27 @@ def render(report: dict) -> str:
             f"Target ≤ 2x NARX: worst {narx:.2f}x ({_target(narx <= 2)}); compile "
             f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)})" + _cached_first_step(report)
             + ".",
+            "",
+        ]
+
+    anatomy = report.get("compile_anatomy", {})
+    if anatomy.get("rows"):
+        from perf_latent import anatomy_table  # noqa: PLC0415
+
+        lines += [
+            "## Compile anatomy",
+            "",
+            "Where the compile time of a step goes: the same configurations, each "
+            "program compiled ahead of time from the same inputs — the loss alone, "
+            "the loss and its gradient, and the whole step (gradient and Adam over "
+            "every parameter array). Only XLA's compile is timed (trace and lowering "
+            "are not). *fusions* are the fused kernels of the optimised program, "
+            "*loops* its while loops (scans, and on CPU every threefry random draw "
+            "is a loop). `python benchmarks/perf_latent.py --anatomy` prints it alone.",
+            "",
+            anatomy_table(anatomy["rows"]),
+            "",
+            _anatomy_summary(anatomy["rows"]),
             "",
         ]
 

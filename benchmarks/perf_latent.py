@@ -18,9 +18,13 @@ A GP-NARX row at equal M and batch (the same 62 outputs, lags 20 for y and u,
 B = 10 × 50 = 500 windows per step) is the reference of issue 6's "within 2× of
 GP-NARX" target: *x NARX* = ms/step over the GP-NARX row's.
 
-    python benchmarks/perf_latent.py [--steps 200] [--float32]
+    python benchmarks/perf_latent.py [--steps 200] [--float32] [--anatomy]
 
-``benchmarks/perf_svi.py`` runs :func:`measure` as its ``latent`` part, so the
+``--anatomy`` prints :func:`compile_anatomy` instead: XLA compile seconds, fused
+kernels and loops of each row's loss, loss + gradient and whole step.
+
+``benchmarks/perf_svi.py`` runs :func:`measure` as its ``latent`` part and
+:func:`compile_anatomy` as its ``compile_anatomy`` part, so the
 numbers land in ``benchmarks/results/perf_svi.json`` and ``docs/performance.md``.
 """
 
@@ -224,6 +228,74 @@ def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
     return out
 
 
+def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
+    """XLA compile seconds of ``jit(fn)`` (traced and lowered first, not timed) and
+    the fused kernels and while loops of the optimised program."""
+    lowered = (fn if hasattr(fn, "trace") else jax.jit(fn)).trace(*args).lower()
+    t0 = time.perf_counter()
+    hlo = lowered.compile().as_text()
+    return {"compile_s": time.perf_counter() - t0, "fusions": hlo.count(" fusion("),
+            "loops": hlo.count(" while(")}
+
+
+ANATOMY_PARTS = ("loss", "loss + grad", "step")
+
+
+def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
+    """Where a step's compile time goes, per configuration (or those in ``only``).
+
+    Three programs are compiled ahead of time from the same inputs: the loss
+    (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, and
+    the whole step (gradient and Adam over every parameter leaf). Only the XLA
+    compile is timed (the trace and lowering before it are not). Returns one dict
+    per row: ``label``, ``leaves`` (parameter arrays), and per program
+    ``compile_s``, ``fusions`` (fused kernels of the optimised program) and
+    ``loops`` (its while loops: scans, and on CPU every threefry random draw).
+    """
+    from numpyro.infer import TraceMeanField_ELBO
+
+    from rgp_zoo.infer.config import TrainConfig
+    from rgp_zoo.infer.fit import batch_schedule, prepare_svi, svi_loss
+    from rgp_zoo.models import get_architecture
+
+    train = _data(4, 300, D_Y, D_U)
+    out = []
+    for label, (name, cfg, batch) in configurations().items():
+        if only and label not in only:
+            continue
+        arch = get_architecture(name)
+        setup = prepare_svi(arch, arch.training_data(train, cfg), cfg,
+                            TrainConfig(batch_size=batch), seed=0)
+        idx = batch_schedule(setup.n_total, setup.batch_size, 1, 1)[0]
+        minibatch = {k: jnp.take(v, idx, axis=0) for k, v in setup.data.items()}
+        loss = svi_loss(arch, cfg, setup.n_total, TraceMeanField_ELBO())
+        key = jax.random.PRNGKey(0)
+        loss_args = (setup.uparams, key, minibatch, setup.transforms)
+        ones = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
+        row = {"label": label, "leaves": len(jax.tree.leaves(setup.uparams))}
+        row["loss"] = _xla_compile(loss, *loss_args)
+        row["loss + grad"] = _xla_compile(jax.value_and_grad(loss), *loss_args)
+        row["step"] = _xla_compile(setup.step, setup.uparams, setup.opt_state, key,
+                                   setup.data, idx, 1e-3, ones, setup.transforms)
+        out.append(row)
+    return out
+
+
+def anatomy_table(rows: list[dict]) -> str:
+    """Markdown table of :func:`compile_anatomy`'s rows."""
+    head = " | ".join(f"{p}: compile s / fusions / loops" for p in ANATOMY_PARTS)
+    lines = [f"| configuration | parameter arrays | {head} | ms per fusion (step) |",
+             "|---|---|" + "---|" * len(ANATOMY_PARTS) + "---|"]
+    for r in rows:
+        cells = " | ".join(
+            f"{r[p]['compile_s']:.1f} / {r[p]['fusions']} / {r[p]['loops']}"
+            for p in ANATOMY_PARTS
+        )
+        per = 1000.0 * r["step"]["compile_s"] / max(r["step"]["fusions"], 1)
+        lines.append(f"| {r['label']} | {r['leaves']} | {cells} | {per:.0f} |")
+    return "\n".join(lines)
+
+
 def latent_table(rows: list[dict]) -> str:
     """Markdown table of :func:`measure`'s rows."""
     lines = [
@@ -249,6 +321,8 @@ def main() -> None:
     )
     parser.add_argument("--float32", action="store_true", help="time in float32")
     parser.add_argument("--only", default="", help="comma-separated row labels")
+    parser.add_argument("--anatomy", action="store_true",
+                        help="where compile time goes (compile_anatomy) instead")
     args = parser.parse_args()
     jax.config.update("jax_enable_x64", not args.float32)
     from rgp_zoo.runtime import tune_allocator
@@ -264,7 +338,10 @@ def main() -> None:
         f"# sizes: D_y={D_Y}, D_u={D_U}, lags={LAG}, M={M}, D_h={D_H}, "
         f"B={B} subsequences of {T_SUB}"
     )
-    print(latent_table(measure(args.steps, only)), flush=True)
+    if args.anatomy:
+        print(anatomy_table(compile_anatomy(only)), flush=True)
+    else:
+        print(latent_table(measure(args.steps, only)), flush=True)
 
 
 if __name__ == "__main__":

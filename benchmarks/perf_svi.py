@@ -79,6 +79,7 @@ PARTS = (
     "scaling",
     "precision",
     "latent",
+    "compile_anatomy",
     "compile_cache",
     "skeleton",
     "peer",
@@ -913,6 +914,16 @@ def _latent_worker(task: dict) -> dict:
 
 WORKERS["latent"] = _latent_worker
 
+
+def _anatomy_worker(task: dict) -> dict:
+    from perf_latent import compile_anatomy  # noqa: PLC0415 - beside this file
+
+    _set_precision("f64")
+    return {"rows": compile_anatomy()}
+
+
+WORKERS["compile_anatomy"] = _anatomy_worker
+
 CACHE_ROWS = ("gp_narx (B = 500 windows)", "latent_rgp 4.2a (gru)", "gp_ssm D_x=64")
 
 
@@ -1450,6 +1461,17 @@ def main(argv: list[str] | None = None) -> int:
             )
         else:
             print(f"\nlatent: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
+
+    if "compile_anatomy" not in skip:
+        r = run_worker("compile_anatomy", {}, 900, env)
+        report["compile_anatomy"] = r.get("result", r)
+        if r["status"] == "ok":
+            from perf_latent import anatomy_table  # noqa: PLC0415
+
+            print("\ncompile anatomy (XLA compile only), float64:\n"
+                  + anatomy_table(report["compile_anatomy"]["rows"]))
+        else:
+            print(f"\ncompile_anatomy: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
 
     if "compile_cache" not in skip:
         report["compile_cache"] = compile_cache_comparison()

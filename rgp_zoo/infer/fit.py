@@ -37,6 +37,7 @@ __all__ = [
     "fit_svi",
     "prepare_svi",
     "step_cache_info",
+    "svi_loss",
 ]
 
 
@@ -180,6 +181,25 @@ def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
     return key
 
 
+def svi_loss(
+    arch: Any, config: Any, n_total: int, elbo: TraceMeanField_ELBO
+) -> Callable[..., jax.Array]:
+    """The loss the step differentiates: ``loss(uparams, key, batch, transforms)``.
+
+    ``uparams`` are the unconstrained parameters, ``batch`` a minibatch of the
+    architecture's training arrays, ``transforms`` the constraint transforms of
+    :class:`SVISetup`; the value is the negative ELBO scaled to ``n_total``.
+    """
+
+    def loss_fn(up, k, batch, tfs):  # noqa: ANN001, ANN202
+        return elbo.loss(
+            k, transform_fn(tfs, up), arch.model, arch.guide, batch, config=config,
+            n_total=n_total,
+        )
+
+    return loss_fn
+
+
 def _build_step(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, full_batch: bool,
 ) -> tuple[Callable[..., Any], TraceMeanField_ELBO, optax.GradientTransformation]:
@@ -189,12 +209,7 @@ def _build_step(
     if train_config.clip_norm is not None:
         transforms.insert(0, optax.clip_by_global_norm(train_config.clip_norm))
     tx = optax.chain(*transforms)
-
-    def loss_fn(up, k, batch, tfs):  # noqa: ANN001, ANN202
-        return elbo.loss(
-            k, transform_fn(tfs, up), arch.model, arch.guide, batch, config=config,
-            n_total=n_total,
-        )
+    loss_fn = svi_loss(arch, config, n_total, elbo)
 
     def step(up, opt_state, k, data, idx, lr, mask, tfs):  # noqa: ANN001, ANN202
         # host-drawn indices are in range: "clip" gathers without the masking pass

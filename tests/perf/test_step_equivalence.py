@@ -23,7 +23,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.gp.kernels import get_kernel
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.fit import prepare_svi
+from rgp_zoo.infer.fit import prepare_svi, svi_loss
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 RTOL = 1e-10
@@ -180,6 +180,11 @@ def test_compiled_fit_step_loss_matches_the_reference(estimator):
     idx = rng.permutation(N)[:B].astype(np.int32)
     key = np.asarray(jax.random.PRNGKey(11))
     mask = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
+    # the loss the step differentiates, as the benchmarks compile it (before the
+    # step donates the parameters)
+    direct = svi_loss(GPNARX(), cfg, setup.n_total, TraceMeanField_ELBO())(
+        setup.uparams, jnp.asarray(key),
+        {"X": jnp.asarray(X[idx]), "Y": jnp.asarray(Y[idx])}, setup.transforms)
     _, _, loss = setup.step(
         setup.uparams,
         setup.opt_state,
@@ -190,6 +195,7 @@ def test_compiled_fit_step_loss_matches_the_reference(estimator):
         mask,
         setup.transforms,
     )
+    np.testing.assert_allclose(float(loss), float(direct), rtol=RTOL)
     if estimator == "analytic":
         ref = reference_neg_elbo(params, X[idx], Y[idx], cfg, N)
         np.testing.assert_allclose(float(loss), ref, rtol=RTOL)
