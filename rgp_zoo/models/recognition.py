@@ -268,10 +268,15 @@ def gaussian_head(
 
     The softplus is offset so that a zero pre-activation gives ``σ = init_scale``.
     """
-    offset = float(np.log(np.expm1(init_scale - min_scale)))
     mu = raw[..., :d]
-    sigma = min_scale + jax.nn.softplus(raw[..., d:] + offset)
+    sigma = min_scale + jax.nn.softplus(raw[..., d:] + _softplus_shift(init_scale,
+                                                                        min_scale))
     return mu, sigma
+
+
+def _softplus_shift(init_scale: float, min_scale: float) -> float:
+    """``s`` with ``min_scale + softplus(s) = init_scale``."""
+    return float(np.log(np.expm1(init_scale - min_scale)))
 
 
 def window_encoder(
@@ -353,11 +358,20 @@ class StepNetwork:
 
     def __call__(self, window: jax.Array, projected: jax.Array) -> jax.Array:
         """``(…, 2 d_h)`` from ``window (…, d_window)`` and its step's projection."""
-        first, *rest = self._layers
-        x = window @ self.params[first]["kernel"][: self.d_window] + projected
-        for name in rest:
-            x = jnp.tanh(x) @ self.params[name]["kernel"] + self.params[name]["bias"]
-        return x
+        kernel_h, later = self.recurrent_weights()
+        return _split_mlp(kernel_h, later, window, projected)[0]
+
+
+def _split_mlp(
+    kernel_h: jax.Array, later: tuple, window: jax.Array, projected: jax.Array
+) -> tuple[jax.Array, list[jax.Array]]:
+    """The split MLP's output and its hidden activations (:class:`StepNetwork`)."""
+    x = window @ kernel_h + projected
+    acts = []
+    for kernel, bias in later:
+        acts.append(jnp.tanh(x))
+        x = acts[-1] @ kernel + bias
+    return x, acts
 
 
 def step_network(
@@ -493,16 +507,11 @@ def sample_recurrent(
 def _recurrence_scan(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
     """The forward scan; per step also the residuals the reverse pass reads."""
     d_h, init_scale, min_scale = head
-    shift = float(np.log(np.expm1(init_scale - min_scale)))
+    shift = _softplus_shift(init_scale, min_scale)
 
     def step(window, inputs):  # noqa: ANN001, ANN202
         p_t, o_t, eps_t = inputs
-        x = window @ kernel_h + p_t
-        acts = []
-        for kernel, bias in layers:
-            a = jnp.tanh(x)
-            acts.append(a)
-            x = a @ kernel + bias
+        x, acts = _split_mlp(kernel_h, layers, window, p_t)
         z = x[:, d_h:] + shift
         sigma = min_scale + jax.nn.softplus(z)
         h_t = x[:, :d_h] + o_t + sigma * eps_t
