@@ -50,7 +50,12 @@ def _anatomy_summary(rows: list[dict]) -> str:
         f"{min(per):.0f}–{max(per):.0f} ms per fusion on this machine, so a 5 s "
         f"compile allows about {budget} of them. The latent rows' loss alone has "
         f"{min(loss)}–{max(loss)}, its gradient adds {min(grad)}–{max(grad)}, and "
-        f"Adam {min(adam):.1f}–{max(adam):.1f} per parameter array."
+        f"the rest of the step (minibatch gather, Adam, freeze mask) "
+        f"{min(adam):.1f}–{max(adam):.1f} per parameter array. In GP-NARX's step "
+        f"(checked by the fusions' op names) Adam is 4 per array — the two moment "
+        f"updates, the normalised step, the parameter update; compiled on its own it "
+        f"fuses into 3 — and the rest are the gather and gradient reductions fused "
+        f"differently once Adam consumes them."
     )
 
 
