@@ -232,6 +232,7 @@ def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
     """XLA compile seconds of ``jit(fn)`` (traced and lowered first, not timed) and
     the fused kernels and while loops of the optimised program."""
     lowered = (fn if hasattr(fn, "trace") else jax.jit(fn)).trace(*args).lower()
+    jax.clear_caches()  # an executable compiled earlier in this process is reused
     t0 = time.perf_counter()
     hlo = lowered.compile().as_text()
     return {"compile_s": time.perf_counter() - t0, "fusions": hlo.count(" fusion("),
