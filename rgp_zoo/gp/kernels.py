@@ -10,7 +10,9 @@ hyperparameters that were already sampled or learned — ``variance`` (scalar) a
 * ``linear`` — ``σ² Σ_d x_d x'_d / ℓ_d²`` (ARD weights ``σ²/ℓ_d²``).
 
 Cost: ``O(N M D)`` for an ``(N, M)`` block (one matrix product; its gradient one
-more, see :func:`_weighted_cross`).
+more, see :func:`_weighted_cross`). Inputs may be given as column blocks
+(:class:`InputBlocks`), so that an input gradient is formed only for the blocks
+that need one.
 """
 
 from __future__ import annotations
@@ -21,7 +23,53 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-__all__ = ["KERNELS", "Kernel", "get_kernel"]
+__all__ = ["KERNELS", "InputBlocks", "Kernel", "get_kernel"]
+
+
+@dataclass(frozen=True)
+class InputBlocks:
+    """Inputs ``(N, D)`` given as column blocks ``X = [X_1 … X_k]`` (left to right).
+
+    The kernels compute with each block separately (``Σ_b X_b diag(w_b) Z_bᵀ``),
+    never with the concatenation. That changes no value, but a gradient with
+    respect to one block (latent lags beside observed lags, which are data) is then
+    a product of that block's width: from a concatenated ``X`` autodiff forms the
+    cotangent of all ``D`` columns and slices it afterwards (XLA does not move the
+    slice into the product), one wasted ``N·M·D`` product per step.
+
+    Attributes:
+        blocks: ``(N, D_b)`` arrays with the same N and dtype.
+    """
+
+    blocks: tuple[jax.Array, ...]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(N, D)`` of the concatenation."""
+        return (self.blocks[0].shape[0], sum(b.shape[-1] for b in self.blocks))
+
+    @property
+    def dtype(self) -> jnp.dtype:  # noqa: D102
+        return self.blocks[0].dtype
+
+    def columns(self) -> list[tuple[jax.Array, slice]]:
+        """Each block with the slice of the concatenated columns it occupies."""
+        out, start = [], 0
+        for block in self.blocks:
+            out.append((block, slice(start, start + block.shape[-1])))
+            start += block.shape[-1]
+        return out
+
+    def concatenate(self) -> jax.Array:
+        """``X (N, D)``."""
+        return jnp.concatenate(self.blocks, axis=-1)
+
+
+def _weighted_sq_norms(X: jax.Array | InputBlocks, w: jax.Array) -> jax.Array:
+    """``Σ_d w_d x_nd²`` ``(N,)``."""
+    if isinstance(X, InputBlocks):
+        return sum(jnp.sum(b * b * w[c], axis=-1) for b, c in X.columns())
+    return jnp.sum(X * X * w, axis=-1)
 
 
 def _weighted_cross(X1: jax.Array, X2: jax.Array, w: jax.Array) -> jax.Array:
@@ -35,6 +83,10 @@ def _weighted_cross(X1: jax.Array, X2: jax.Array, w: jax.Array) -> jax.Array:
     both, as ``(X1/ℓ)(X2/ℓ)ᵀ``, costs a third product for ``∂/∂ℓ`` through the
     large side.
     """
+    if isinstance(X1, InputBlocks):
+        return _weighted_cross(X2, X1, w).T
+    if isinstance(X2, InputBlocks):  # per block, the weights on the (plain) X1
+        return sum((X1[:, c] * w[c]) @ b.T for b, c in X2.columns())
     if X1.shape[0] <= X2.shape[0]:
         return (X1 * w) @ X2.T
     return X1 @ (X2 * w).T
@@ -48,8 +100,8 @@ def _scaled_sqdist(X1: jax.Array, X2: jax.Array, lengthscale: jax.Array) -> jax.
     """
     w = 1.0 / (lengthscale * lengthscale)
     d2 = (
-        jnp.sum(X1 * X1 * w, axis=-1)[:, None]
-        + jnp.sum(X2 * X2 * w, axis=-1)[None, :]
+        _weighted_sq_norms(X1, w)[:, None]
+        + _weighted_sq_norms(X2, w)[None, :]
         - 2.0 * _weighted_cross(X1, X2, w)
     )
     return jnp.maximum(d2, 0.0)
@@ -77,7 +129,7 @@ def _linear(X1, X2, variance, lengthscale):  # noqa: ANN001, ANN202
 
 
 def _linear_diag(X, variance, lengthscale):  # noqa: ANN001, ANN202
-    return variance * jnp.sum((X / lengthscale) ** 2, axis=-1)
+    return variance * _weighted_sq_norms(X, 1.0 / (lengthscale * lengthscale))
 
 
 @dataclass(frozen=True)
@@ -86,9 +138,10 @@ class Kernel:
 
     Attributes:
         name: registry name.
-        matrix: ``(X1 (N, D), X2 (M, D), variance (), lengthscale (D,)) -> (N, M)``.
+        matrix: ``(X1 (N, D), X2 (M, D), variance (), lengthscale (D,)) -> (N, M)``;
+            either input (not both) may be :class:`InputBlocks`.
         diag: ``(X (N, D), variance, lengthscale) -> (N,)``, the diagonal of
-            ``matrix(X, X)`` without forming it.
+            ``matrix(X, X)`` without forming it (``X`` may be :class:`InputBlocks`).
         stationary: whether ``k(x, x)`` is constant.
     """
 

@@ -311,7 +311,7 @@ def sparse_gp_model(
     """Model side of the layer: declare sites, return moments of f at ``X``.
 
     Args:
-        X: inputs ``(N, D)``.
+        X: inputs ``(N, D)``, an array or :class:`~rgp_zoo.gp.kernels.InputBlocks`.
         d_out: P outputs.
         config: the layer's configuration.
         summed_var: return ``Σ_n var (P,)`` instead of ``var (P, N)`` — all a

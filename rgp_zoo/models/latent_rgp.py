@@ -116,6 +116,7 @@ from numpyro.distributions import Delta, ImproperUniform, Normal, constraints
 
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
+from rgp_zoo.gp.kernels import InputBlocks
 from rgp_zoo.gp.layer import (
     SparseGPConfig,
     default_lengthscale,
@@ -302,6 +303,17 @@ def lag_windows(x: jax.Array, lags: int, start: int, T: int) -> jax.Array:
     if lags == 0:
         return jnp.zeros(x.shape[:1] + (T, 0), x.dtype)
     return jnp.concatenate([x[:, start - k : start - k + T] for k in range(lags)], -1)
+
+
+def _flat_blocks(*windows: jax.Array) -> jax.Array | InputBlocks:
+    """A GP layer's inputs ``(B·T, Σ D_b)`` from windows ``(B, T, D_b)``, as blocks.
+
+    The latent windows need an input gradient, the observed ones do not: as
+    :class:`~rgp_zoo.gp.kernels.InputBlocks` the kernel's reverse pass forms it for
+    the latent columns only. Empty windows are dropped; one window stays an array.
+    """
+    flat = [w.reshape(-1, w.shape[-1]) for w in windows if w.shape[-1] > 0]
+    return flat[0] if len(flat) == 1 else InputBlocks(tuple(flat))
 
 
 def layer_init_params(
@@ -505,10 +517,10 @@ class LatentRGP(SVIArchitecture):
                     numpyro.factor(
                         "h_init", jnp.sum(Normal(0.0, 1.0).log_prob(h[:, :L]))
                     )
-                X = jnp.concatenate([lag_windows(h, L, L - 1, T), exo], -1)
+                X = _flat_blocks(lag_windows(h, L, L - 1, T), exo)
                 with handlers.scope(prefix="f"):
                     f_mean, f_var = sparse_gp_model(
-                        X.reshape(B * T, -1), d_out=D, config=config.transition
+                        X, d_out=D, config=config.transition
                     )
                 noise_h = noise_variance(
                     "noise_h", D, config.init_noise_h, config.min_noise
@@ -520,18 +532,13 @@ class LatentRGP(SVIArchitecture):
                     numpyro.factor("ell_h", jnp.sum(ell_h * m))
             exo = lag_windows(h, L, L, T)  # h̄_t: input of the next layer / of g
         P = y.shape[-1]
-        Xg = jnp.concatenate(
-            [
-                exo,
-                lag_windows(y, config.y_lags, C - 1, T),
-                lag_windows(u, config.emission_u_lags, C, T),
-            ],
-            -1,
+        Xg = _flat_blocks(
+            exo,
+            lag_windows(y, config.y_lags, C - 1, T),
+            lag_windows(u, config.emission_u_lags, C, T),
         )
         with handlers.scope(prefix="g"):
-            g_mean, g_var = sparse_gp_model(
-                Xg.reshape(B * T, -1), d_out=P, config=config.emission
-            )
+            g_mean, g_var = sparse_gp_model(Xg, d_out=P, config=config.emission)
         noise_y = noise_variance("noise_y", P, config.init_noise_y, config.min_noise)
         ell_y = gaussian_expected_log_lik(
             y[:, C:].reshape(B * T, P).T, g_mean, g_var, noise_y[:, None]

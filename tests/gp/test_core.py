@@ -12,7 +12,7 @@ from numpyro.infer import TraceMeanField_ELBO
 
 from rgp_zoo.gp.conditional import conditional
 from rgp_zoo.gp.inducing import InducingPosterior, inducing_prior, kl_to_prior
-from rgp_zoo.gp.kernels import get_kernel
+from rgp_zoo.gp.kernels import InputBlocks, get_kernel
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik
 from rgp_zoo.gp.linalg import CholeskyError, cholesky
@@ -257,3 +257,37 @@ def test_quadratic_traces_and_their_gradient_match_the_einsum():
 
     fd = (f2(F2 + h * E) - f2(F2 - h * E)) / (2 * h)
     np.testing.assert_allclose(jnp.sum(jax.grad(f2)(F2) * E), fd, rtol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["rbf", "matern52", "linear"])
+def test_input_blocks_equal_the_concatenated_inputs(name):
+    """Column blocks give the kernel of the concatenation, and the same gradients;
+    in the blocked program the data block's input cotangent is never formed."""
+    rng = np.random.default_rng(7)
+    latent, data = rng.standard_normal((30, 3)), rng.standard_normal((30, 9))
+    Z = jnp.asarray(rng.standard_normal((6, 12)))
+    ls, var = jnp.asarray(rng.uniform(0.5, 2.0, 12)), 1.3
+    k = get_kernel(name)
+
+    def loss(h, Z, ls, blocked):
+        X = InputBlocks((h, jnp.asarray(data))) if blocked else jnp.concatenate(
+            [h, jnp.asarray(data)], -1)
+        Kzx, kxx = k(Z, X, var, ls), k.diag(X, var, ls)
+        return jnp.sum(jnp.sin(Kzx)) + jnp.sum(kxx**2) + jnp.sum(k(X, Z, var, ls) ** 2)
+
+    args = (jnp.asarray(latent), Z, ls)
+    np.testing.assert_allclose(loss(*args, True), loss(*args, False), rtol=1e-12)
+    got = jax.grad(loss, argnums=(0, 1, 2))(*args, True)
+    want = jax.grad(loss, argnums=(0, 1, 2))(*args, False)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-10, atol=1e-12)
+    blocks = InputBlocks((args[0], jnp.asarray(data)))
+    assert blocks.shape == (30, 12) and blocks.dtype == jnp.float64
+    np.testing.assert_array_equal(blocks.concatenate(), np.concatenate([latent, data], -1))
+    # the reverse pass of the blocked kernel has no (30, 12)-wide input cotangent
+    def hlo(blocked):
+        grad = jax.grad(lambda h, Z, ls: loss(h, Z, ls, blocked))
+        return jax.jit(grad).lower(*args).compile().as_text()
+
+    assert "f64[30,12]" not in hlo(True)
+    assert "f64[30,12]" in hlo(False)
