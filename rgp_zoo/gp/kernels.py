@@ -49,7 +49,8 @@ class InputBlocks:
         return (self.blocks[0].shape[0], sum(b.shape[-1] for b in self.blocks))
 
     @property
-    def dtype(self) -> jnp.dtype:  # noqa: D102
+    def dtype(self) -> jnp.dtype:
+        """The blocks' dtype."""
         return self.blocks[0].dtype
 
     def columns(self) -> list[tuple[jax.Array, slice]]:
