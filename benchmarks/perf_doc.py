@@ -14,7 +14,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from perf_svi import SCHEDULER_FIX, allocator_table, floor_flops, step_table  # noqa: E402
+from perf_svi import (  # noqa: E402
+    PROFILE_ROUNDS,
+    PROFILE_STEPS,
+    SCHEDULER_FIX,
+    allocator_table,
+    floor_flops,
+    step_table,
+)
 
 
 def _updated_line(report: dict) -> str:
@@ -57,6 +64,38 @@ def _anatomy_summary(rows: list[dict]) -> str:
         f"fuses into 3 — and the rest are the gather and gradient reductions fused "
         f"differently once Adam consumes them."
     )
+
+
+def _profiles_summary(rows: list[dict]) -> str:
+    """What the compile-profile table says, in ranges over its configurations."""
+    def rng(profile: str, key: str) -> tuple[float, float]:
+        if key == "compile":
+            v = [r["profiles"][profile]["compile_s"] / r["profiles"]["xla"]["compile_s"]
+                 for r in rows]
+        else:
+            v = [r["profiles"][profile]["x_xla"] for r in rows]
+        return min(v), max(v)
+
+    out = []
+    for profile in rows[0]["profiles"]:
+        if profile == "xla":
+            continue
+        (c0, c1), (s0, s1) = rng(profile, "compile"), rng(profile, "step")
+        out.append(f"`{profile}` compiles in {c0:.2f}–{c1:.2f}x the time of XLA's "
+                   f"defaults and steps in {s0:.2f}–{s1:.2f}x")
+    slow = max(r["profiles"]["fast-compile"]["compile_s"] for r in rows
+               if "fast-compile" in r["profiles"])
+    return ("; ".join(out) + f". The slowest step compiles in {slow:.1f} s under "
+            "`fast-compile`. Losses after the timed steps agree across profiles to "
+            + _loss_agreement(rows) + ".")
+
+
+def _loss_agreement(rows: list[dict]) -> str:
+    worst = max(
+        abs(p["loss"] - r["profiles"]["xla"]["loss"]) / abs(r["profiles"]["xla"]["loss"])
+        for r in rows for p in r["profiles"].values()
+    )
+    return f"{worst:.1e} relative" if worst > 0 else "every digit"
 
 
 def _cached_first_step(report: dict) -> str:
@@ -430,6 +469,31 @@ def render(report: dict) -> str:
             anatomy_table(anatomy["rows"]),
             "",
             _anatomy_summary(anatomy["rows"]),
+            "",
+        ]
+
+    cp = report.get("compile_profiles", {})
+    if cp.get("rows"):
+        from perf_svi import compile_profiles_table  # noqa: PLC0415
+
+        flags = "; ".join(f"`{name}`: " + (" ".join(f"`{f}`" for f in fl) or "none")
+                          for name, fl in cp["profiles"].items())
+        lines += [
+            "## Compile options",
+            "",
+            "Each step lowered once and compiled under every profile of "
+            "`rgp_zoo.runtime.COMPILE_PROFILES` (options: " + flags + ") in one "
+            "process with `XLA_FLAGS` empty; then the compiled steps are run from the "
+            f"same initial state in {PROFILE_ROUNDS} interleaved rounds of "
+            f"{PROFILE_STEPS} steps (*x xla*: median over rounds of the profile's "
+            "ms/step over the `xla` profile's). `python -m rgp_zoo.bench run` and this "
+            "benchmark use `balanced` (`--compile-profile` chooses), the test session "
+            "`fast-compile`; a library user's own program keeps XLA's defaults unless "
+            "it calls `rgp_zoo.set_compile_profile()` at program entry.",
+            "",
+            compile_profiles_table(cp),
+            "",
+            _profiles_summary(cp["rows"]),
             "",
         ]
 

@@ -38,6 +38,10 @@ ratio measured in the same process, steps interleaved):
 * **latent** - ms per SVI step and compile time of the latent RGP (D_h = 2) and
   GP-SSM at thesis sizes next to GP-NARX at equal M and batch
   (``benchmarks/perf_latent.py``).
+* **compile_profiles** - each step compiled under every
+  :data:`rgp_zoo.runtime.COMPILE_PROFILES` entry in one process (XLA compile
+  seconds, fused kernels, ms per step interleaved, ratio to XLA's defaults); the
+  other parts run under ``--compile-profile`` (default ``balanced``, the CLI's).
 * **compile_cache** - the first step (trace + compile) of GP-NARX, latent RGP and
   GP-SSM fits in two fresh processes sharing an empty persistent compile cache
   (:func:`rgp_zoo.enable_compilation_cache`): the first fills it, the second loads.
@@ -57,6 +61,8 @@ import sys
 import time
 from functools import partial
 from pathlib import Path
+
+from rgp_zoo.runtime import COMPILE_PROFILES
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "perf_svi.json"
@@ -80,6 +86,7 @@ PARTS = (
     "precision",
     "latent",
     "compile_anatomy",
+    "compile_profiles",
     "compile_cache",
     "skeleton",
     "peer",
@@ -885,8 +892,113 @@ def work_precision(task: dict) -> dict:
     return {"rows": out}
 
 
+PROFILE_ROWS = (
+    "gp_narx (B = 500 windows)",
+    "latent_rgp 4.2a (gru)",
+    "latent_rgp 4.2a (window)",
+    "gp_ssm D_x=64",
+)
+PROFILE_ROUNDS, PROFILE_STEPS = 8, 15
+
+
+def _compiler_options(flags: tuple[str, ...]) -> dict:
+    """``--name=value`` flags as ``Lowered.compile(compiler_options=...)``."""
+    out = {}
+    for flag in flags:
+        name, value = flag.lstrip("-").split("=", 1)
+        out[name] = {"true": True, "false": False}.get(value, int(value) if value.isdigit() else value)
+    return out
+
+
+def work_compile_profiles(task: dict) -> dict:
+    """Each configuration's step compiled under every :data:`COMPILE_PROFILES` entry.
+
+    Runs with ``XLA_FLAGS`` empty, so a profile's options (passed to the AOT
+    compile) are the only difference; one lowering per configuration, then per
+    profile the XLA compile seconds and fused kernels, then interleaved rounds of
+    steps from the same initial state (``x xla``: per-round median of the
+    profile's ms/step over the ``xla`` profile's).
+    """
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    _set_precision("f64")
+    from perf_latent import D_U, D_Y, _data, configurations  # noqa: PLC0415
+    from rgp_zoo.infer.config import TrainConfig
+    from rgp_zoo.infer.fit import batch_schedule, prepare_svi
+    from rgp_zoo.models import get_architecture
+    from rgp_zoo.runtime import COMPILE_PROFILES
+
+    setups = {}
+    X, Y = synthetic_windows(N_WINDOWS, MOCAP[0], P_OUT, np.float64)
+    arch = get_architecture("gp_narx")
+    setups["gp_narx mocap (B = 1024)"] = prepare_svi(
+        arch, {"X": X, "Y": Y}, narx_config(MOCAP[0], MOCAP[1], "analytic"),
+        TrainConfig(batch_size=MOCAP[2]), seed=0)
+    train = _data(4, 300, D_Y, D_U)
+    for label in PROFILE_ROWS:
+        name, cfg, batch = configurations()[label]
+        arch = get_architecture(name)
+        setups[label] = prepare_svi(arch, arch.training_data(train, cfg), cfg,
+                                    TrainConfig(batch_size=batch), seed=0)
+    n = PROFILE_ROUNDS * PROFILE_STEPS
+    rows = []
+    for label, s in setups.items():
+        mask = jax.tree.map(lambda _: jnp.asarray(1.0), s.uparams)
+        sched = batch_schedule(s.n_total, s.batch_size, n, 1)
+        keys = jax.random.split(jax.random.PRNGKey(1), n)
+        lowered = s.step.trace(s.uparams, s.opt_state, keys[0], s.data, sched[0], 1e-3,
+                               mask, s.transforms).lower()
+        init = jax.tree.map(np.asarray, (s.uparams, s.opt_state))
+        compiled, state, ms, res = {}, {}, {}, {}
+        for profile, flags in COMPILE_PROFILES.items():
+            jax.clear_caches()
+            t0 = time.perf_counter()
+            compiled[profile] = lowered.compile(compiler_options=_compiler_options(flags))
+            res[profile] = {"compile_s": time.perf_counter() - t0,
+                            "fusions": compiled[profile].as_text().count(" fusion(")}
+            state[profile] = jax.tree.map(jnp.asarray, init)  # the step donates it
+            ms[profile] = []
+        for r in range(PROFILE_ROUNDS):
+            for profile, step in compiled.items():
+                up, opt = state[profile]
+                t0 = time.perf_counter()
+                for i in range(r * PROFILE_STEPS, (r + 1) * PROFILE_STEPS):
+                    up, opt, loss = step(up, opt, keys[i], s.data, sched[i], 1e-3, mask,
+                                         s.transforms)
+                loss.block_until_ready()
+                ms[profile].append(1000.0 * (time.perf_counter() - t0) / PROFILE_STEPS)
+                state[profile] = (up, opt)
+                res[profile]["loss"] = float(loss)
+        ref = np.asarray(ms["xla"])
+        for profile, r in res.items():
+            r["ms_step"] = float(np.median(ms[profile]))
+            r["x_xla"] = float(np.median(np.asarray(ms[profile]) / ref))
+        rows.append({"label": label, "profiles": res})
+        del compiled, state
+    return {"rows": rows, "profiles": {k: list(v) for k, v in COMPILE_PROFILES.items()}}
+
+
+def compile_profiles_table(res: dict) -> str:
+    """Markdown table of :func:`work_compile_profiles`."""
+    profiles = list(res["profiles"])
+    head = ["configuration"] + [f"{p}: compile s / fusions / ms per step / x xla"
+                                for p in profiles]
+    lines = []
+    for row in res["rows"]:
+        cells = [row["label"]]
+        for p in profiles:
+            r = row["profiles"][p]
+            cells.append(f"{r['compile_s']:.1f} / {r['fusions']} / {r['ms_step']:.1f} / "
+                         f"{r['x_xla']:.2f}")
+        lines.append(cells)
+    return _fmt_table(head, lines)
+
+
 WORKERS = {
     "ceiling": work_ceiling,
+    "compile_profiles": work_compile_profiles,
     "precision": work_precision,
     "steps": work_steps,
     "rollout": work_rollout,
@@ -1248,6 +1360,13 @@ def main(argv: list[str] | None = None) -> int:
         help="glibc heap settings for the workers: rgp_zoo.tune_allocator() or "
         "the C library's defaults",
     )
+    ap.add_argument(
+        "--compile-profile",
+        choices=sorted(COMPILE_PROFILES),
+        default="balanced",
+        help="XLA compile profile of the workers (rgp_zoo.set_compile_profile; "
+        "the CLI's default)",
+    )
     ap.add_argument("--skip", default="", help="comma list of parts to skip")
     ap.add_argument(
         "--update",
@@ -1275,9 +1394,10 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.update(env)
     if args.blas_threads == "default":
         os.environ.pop("OPENBLAS_NUM_THREADS", None)
-    if args.allocator == "tuned":
-        import rgp_zoo
+    import rgp_zoo
 
+    rgp_zoo.set_compile_profile(args.compile_profile)  # XLA_FLAGS the workers inherit
+    if args.allocator == "tuned":
         rgp_zoo.tune_allocator()  # sets the glibc variables the workers inherit
     else:
         _default_allocator_env(os.environ)
@@ -1472,6 +1592,16 @@ def main(argv: list[str] | None = None) -> int:
                   + anatomy_table(report["compile_anatomy"]["rows"]))
         else:
             print(f"\ncompile_anatomy: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
+
+    if "compile_profiles" not in skip:
+        # the profiles' options are passed to each compile: XLA_FLAGS must not add to them
+        r = run_worker("compile_profiles", {}, 900, dict(env, XLA_FLAGS=""))
+        report["compile_profiles"] = r.get("result", r)
+        if r["status"] == "ok":
+            print("\ncompile profiles (XLA compile and step, same process), float64:\n"
+                  + compile_profiles_table(report["compile_profiles"]))
+        else:
+            print(f"\ncompile_profiles: {r['status']}: {r.get('stderr_tail', '')[-800:]}")
 
     if "compile_cache" not in skip:
         report["compile_cache"] = compile_cache_comparison()

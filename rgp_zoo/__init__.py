@@ -3,7 +3,7 @@
 Float64 is *not* switched on here (no import-time side effects): the CLI, the
 test session and the benchmark scripts call the program-entry settings of
 :mod:`rgp_zoo.runtime` (:func:`enable_x64`, :func:`limit_blas_threads`,
-:func:`tune_allocator`, :func:`enable_compilation_cache`).
+:func:`tune_allocator`, :func:`enable_compilation_cache`, :func:`set_compile_profile`).
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -13,6 +13,7 @@ from rgp_zoo.runtime import (
     enable_compilation_cache,
     enable_x64,
     limit_blas_threads,
+    set_compile_profile,
     tune_allocator,
 )
 
@@ -27,5 +28,6 @@ __all__ = [
     "enable_compilation_cache",
     "enable_x64",
     "limit_blas_threads",
+    "set_compile_profile",
     "tune_allocator",
 ]

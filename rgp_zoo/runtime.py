@@ -1,4 +1,5 @@
-"""Process settings for program entry: float64, BLAS threads, heap, compile cache.
+"""Process settings for program entry: float64, BLAS threads, heap, compile cache and
+XLA compile profile.
 
 None of these runs at import (no import-time side effects): the CLI, the test
 session and the benchmark scripts call them once, before the first computation,
@@ -10,13 +11,17 @@ from __future__ import annotations
 import ctypes
 import os
 import platform
+import warnings
 from pathlib import Path
 
 __all__ = [
+    "COMPILE_PROFILES",
     "allocator_settings",
+    "compile_profile",
     "enable_compilation_cache",
     "enable_x64",
     "limit_blas_threads",
+    "set_compile_profile",
     "tune_allocator",
 ]
 
@@ -160,3 +165,83 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     os.environ["JAX_COMPILATION_CACHE_DIR"] = str(folder)
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(CACHE_MIN_COMPILE_S)
     return folder
+
+
+#: XLA CPU compiler options per profile (``docs/performance.md``, *Compile options*).
+#: Measured on the 2-core machines, per SVI step against XLA's defaults (same process):
+#: ``balanced`` (LLVM at -O1) compiles 12-25 % faster at the same step time (0.95-0.99x);
+#: ``fast-compile`` (also XLA's older loop emitters) compiles 40-55 % faster and
+#: steps 7-17 % slower: for tests and short fits, where compiling is most of the time.
+COMPILE_PROFILES: dict[str, tuple[str, ...]] = {
+    "xla": (),
+    "balanced": ("--xla_backend_optimization_level=1",),
+    "fast-compile": (
+        "--xla_backend_optimization_level=1",
+        "--xla_cpu_use_fusion_emitters=false",
+    ),
+}
+
+#: the jaxlib series these options were measured with: XLA aborts the process on an
+#: ``XLA_FLAGS`` option it does not know, so other versions get none of them
+VERIFIED_JAXLIB = "0.10."
+
+
+def _flag_name(flag: str) -> str:
+    return flag.split("=", 1)[0]
+
+
+def compile_profile() -> str:
+    """The profile of :data:`COMPILE_PROFILES` that ``XLA_FLAGS`` now selects, or
+    ``"custom"`` when it sets these options otherwise."""
+    names = {_flag_name(f) for flags in COMPILE_PROFILES.values() for f in flags}
+    given = {f for f in os.environ.get("XLA_FLAGS", "").split() if _flag_name(f) in names}
+    for name, flags in COMPILE_PROFILES.items():
+        if given == set(flags):
+            return name
+    return "custom"
+
+
+def set_compile_profile(profile: str = "balanced") -> str:
+    """Choose how hard XLA optimises the CPU programs of this process and its workers.
+
+    Adds the profile's options to ``XLA_FLAGS``, which XLA reads when JAX's
+    backend starts: call at program entry, before the first computation. An
+    option the environment already sets is left as it is (an explicit setting
+    wins). Other backends ignore these options. On a jaxlib outside
+    :data:`VERIFIED_JAXLIB` nothing is set (with a warning): XLA aborts on an
+    option it does not know.
+
+    Args:
+        profile: a key of :data:`COMPILE_PROFILES`.
+
+    Returns:
+        :func:`compile_profile` after the change.
+
+    Raises:
+        ValueError: an unknown profile.
+        RuntimeError: JAX's backend has already started (the flags would not apply).
+    """
+    if profile not in COMPILE_PROFILES:
+        raise ValueError(
+            f"unknown compile profile {profile!r}; choose one of {sorted(COMPILE_PROFILES)}"
+        )
+    import jaxlib
+    from jax._src import xla_bridge
+
+    if not jaxlib.__version__.startswith(VERIFIED_JAXLIB):
+        warnings.warn(
+            f"compile profile {profile!r} not applied: its XLA options were verified "
+            f"with jaxlib {VERIFIED_JAXLIB}x, this is jaxlib {jaxlib.__version__}",
+            RuntimeWarning, stacklevel=2,
+        )
+        return compile_profile()
+    current = os.environ.get("XLA_FLAGS", "").split()
+    present = {_flag_name(f) for f in current}
+    wanted = [f for f in COMPILE_PROFILES[profile] if _flag_name(f) not in present]
+    if wanted and xla_bridge.backends_are_initialized():
+        raise RuntimeError(
+            f"set_compile_profile({profile!r}) after JAX's backend started: XLA has "
+            "already read XLA_FLAGS; call it at program entry, before the first computation"
+        )
+    os.environ["XLA_FLAGS"] = " ".join(current + wanted)
+    return compile_profile()

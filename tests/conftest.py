@@ -27,6 +27,9 @@ def pytest_configure(config: pytest.Config) -> None:  # noqa: D103
     # factorisation loads the library (see rgp_zoo.limit_blas_threads)
     rgp_zoo.limit_blas_threads(1)
     rgp_zoo.tune_allocator()  # freed buffers stay mapped (rgp_zoo.runtime)
+    # the tests' fits are short: compiling is most of their time (docs/performance.md,
+    # Compile options); XLA reads the flags when the backend starts, after this
+    rgp_zoo.set_compile_profile("fast-compile")
 
 
 MAX_TEST_WORKERS = 4  # a worker peaks at about 2.5 GB (measured, 2-worker run)

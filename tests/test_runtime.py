@@ -66,6 +66,9 @@ def test_the_test_session_runs_with_the_settings_it_reports():
     assert settings["status"] != "default (tune_allocator not called)"  # conftest called it
     assert set(settings) == {"status", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
                              "GLIBC_TUNABLES"}
+    # conftest chose the fast-compile profile (an explicit XLA_FLAGS option may override)
+    set_by = {f.split("=")[0] for f in os.environ.get("XLA_FLAGS", "").split()}
+    assert {f.split("=")[0] for f in rgp_zoo.runtime.COMPILE_PROFILES["fast-compile"]} <= set_by
 
 
 CACHE_PROBE = (
@@ -96,3 +99,55 @@ def test_compilation_cache_default_folder_and_opt_out(tmp_path):
     assert got["folder"] == str(tmp_path / "rgp_zoo" / "xla")
     off = _cache_probe([], RGP_ZOO_COMPILE_CACHE="off", XDG_CACHE_HOME=str(tmp_path / "x"))
     assert off["folder"] is None and not (tmp_path / "x").exists()
+
+
+PROFILE_PROBE = (
+    "import json, sys, os, rgp_zoo; from rgp_zoo.runtime import compile_profile; "
+    "before = compile_profile(); got = rgp_zoo.set_compile_profile(sys.argv[1]); "
+    "import jax, jax.numpy as jnp; jax.jit(jnp.sin)(jnp.ones(3)).block_until_ready(); "
+    "late = None\n"
+    "try:\n    rgp_zoo.set_compile_profile('fast-compile')\n"
+    "except RuntimeError as e:\n    late = str(e)\n"
+    "print(json.dumps({'before': before, 'got': got, 'flags': os.environ['XLA_FLAGS'], "
+    "'late': late}))"
+)
+
+
+def _profile_probe(profile: str, **env: str) -> dict:
+    return _run_probe(PROFILE_PROBE, [profile], ("XLA_FLAGS",), env)
+
+
+@pytest.mark.parametrize("profile", sorted(rgp_zoo.runtime.COMPILE_PROFILES))
+def test_compile_profile_sets_its_flags_before_the_backend_starts(profile):
+    got = _profile_probe(profile)
+    assert got["before"] == "xla"  # nothing set in a clean environment
+    assert got["got"] == profile
+    assert got["flags"].split() == list(rgp_zoo.runtime.COMPILE_PROFILES[profile])
+    # XLA read the flags when the backend started (the jit ran: XLA accepted them);
+    # adding flags afterwards would be silently ignored, so it is refused
+    if set(rgp_zoo.runtime.COMPILE_PROFILES["fast-compile"]) - set(got["flags"].split()):
+        assert "after JAX's backend started" in got["late"]
+    else:
+        assert got["late"] is None  # nothing left to add: no error
+
+
+def test_an_explicit_xla_flag_wins_over_the_profile():
+    got = _profile_probe("fast-compile", XLA_FLAGS="--xla_backend_optimization_level=2")
+    assert got["flags"].split() == [
+        "--xla_backend_optimization_level=2", "--xla_cpu_use_fusion_emitters=false"]
+    assert got["got"] == "custom"
+
+
+def test_unknown_compile_profile_is_refused():
+    with pytest.raises(ValueError, match="unknown compile profile 'turbo'.*balanced"):
+        rgp_zoo.set_compile_profile("turbo")
+
+
+def test_compile_profile_is_not_applied_on_an_unverified_jaxlib(monkeypatch):
+    import jaxlib
+
+    monkeypatch.setattr(jaxlib, "__version__", "0.99.0")
+    monkeypatch.setenv("XLA_FLAGS", "")
+    with pytest.warns(RuntimeWarning, match="not applied.*jaxlib 0.99.0"):
+        assert rgp_zoo.set_compile_profile("fast-compile") == "xla"
+    assert os.environ["XLA_FLAGS"] == ""

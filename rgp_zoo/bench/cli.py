@@ -7,7 +7,7 @@ Commands::
         [--only PATTERN] [--jobs N] [--executor local|process|dask]
         [--scheduler tcp://HOST:PORT] [--scheduler-timeout S] [--keep-going]
         [--retry-failed] [--timeout S] [--data-dir DIR] [--presets-dir DIR]
-        [--float32] [--no-progress]
+        [--float32] [--compile-profile xla|balanced|fast-compile] [--no-progress]
     python -m rgp_zoo.bench report DIR... [--docs docs/results] [--check] [--no-plots]
     python -m rgp_zoo.bench list [suites|presets|datasets|metrics]
 
@@ -16,7 +16,8 @@ Exit codes: 0 success; 1 a task failed or diverged (``run`` without
 malformed suite/preset/dataset/metric, missing data, unreachable scheduler,
 incompatible results folder); 124 a task hung in native code (local executor).
 
-Float64 is switched on here, at program entry (``--float32`` keeps JAX's default).
+Float64 is switched on here, at program entry (``--float32`` keeps JAX's default),
+and so is the XLA compile profile (:func:`rgp_zoo.runtime.set_compile_profile`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ import argparse
 import sys
 import time
 from pathlib import Path
+
+from rgp_zoo.runtime import COMPILE_PROFILES
 
 __all__ = ["main"]
 
@@ -95,6 +98,13 @@ def _parser() -> argparse.ArgumentParser:
         help="extra preset folder searched first (repeatable)",
     )
     r.add_argument("--float32", action="store_true", help="do not enable float64")
+    r.add_argument(
+        "--compile-profile",
+        choices=sorted(COMPILE_PROFILES),
+        default="balanced",
+        help="how hard XLA optimises the compiled steps (default balanced; "
+        "fast-compile for short fits; docs/performance.md, Compile options)",
+    )
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.add_argument("--registries", default=None, help=argparse.SUPPRESS)
 
@@ -288,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run" and not getattr(args, "float32", False):
         rgp_zoo.enable_x64()
     if args.command == "run":
+        rgp_zoo.set_compile_profile(args.compile_profile)  # before JAX's backend starts
         rgp_zoo.enable_compilation_cache()  # workers load steps compiled before
     try:
         if args.command == "run":

@@ -86,6 +86,7 @@ def provenance(argv: list[str] | None = None) -> dict[str, object]:
         "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} CPUs",
         "device": f"{dev.platform}:{getattr(dev, 'device_kind', str(dev))}",
         "float_precision": "float64" if jax.config.jax_enable_x64 else "float32",
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "command": command_line(argv),
         "created": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
     }

@@ -65,6 +65,7 @@ def test_results_dataset_has_the_documented_shape(tiny, tmp_path, doubles) -> No
         "python",
         "device",
         "float_precision",
+        "xla_flags",
         "suite_hash",
         "preset_config_hashes",
         "rgp_zoo_version",
