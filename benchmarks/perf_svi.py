@@ -1465,7 +1465,8 @@ def main(argv: list[str] | None = None) -> int:
                     sub_env.get("XLA_FLAGS", "") + " " + xla
                 ).strip()
             r = _run_with_env(task, sub_env, PER_OUTPUT_LIMIT_S)
-            r["openblas_threads"], r["xla_flags"] = blas, xla or "(default)"
+            r["openblas_threads"] = blas
+            r["xla_flags"] = sub_env.get("XLA_FLAGS", "").strip() or "(unset)"
             report["per_output"].append(r)
         print(
             "\nper-output ARD kernels (vmap of 62 Choleskys), D_in=310 M=100 B=1024, "
