@@ -286,8 +286,10 @@ class Config:
 # ----------------------------------------------------------------------------------
 
 
-@partial(jax.jit, static_argnums=(1, 2, 3))
-def lag_windows(x: jax.Array, lags: int, start: int, T: int) -> jax.Array:
+@partial(jax.jit, static_argnums=(1, 2, 3), static_argnames=("one_hot",))
+def lag_windows(
+    x: jax.Array, lags: int, start: int, T: int, *, one_hot: bool = False
+) -> jax.Array:
     """Windows ``[x_{start+s}, x_{start+s−1}, …, x_{start+s−lags+1}]`` for ``s < T``.
 
     Args:
@@ -295,14 +297,28 @@ def lag_windows(x: jax.Array, lags: int, start: int, T: int) -> jax.Array:
         lags: window length (0 gives ``(B, T, 0)``).
         start: position of the most recent frame of step 0's window.
         T: number of steps.
+        one_hot: build the windows as one product with a constant 0/1 matrix
+            ``(T, lags, T_all)`` instead of ``lags`` slices. The values are the same
+            (each entry is one frame times 1 plus zeros) and the reverse pass is one
+            product instead of ``lags`` padded slices: for the latent windows,
+            which gradients flow through, that is 46-86 fewer fused kernels in
+            the latent RGP's step, 0.4-1.3 s less compile (``docs/performance.md``).
+            It costs ``B·T·lags·T_all·D`` multiply-adds: for small ``D``.
 
     Returns:
         ``(B, T, lags·D)``, most recent first (the layout of
         :mod:`rgp_zoo.data.windows`).
     """
+    B, T_all, D = x.shape
     if lags == 0:
-        return jnp.zeros(x.shape[:1] + (T, 0), x.dtype)
-    return jnp.concatenate([x[:, start - k : start - k + T] for k in range(lags)], -1)
+        return jnp.zeros((B, T, 0), x.dtype)
+    if not one_hot:
+        return jnp.concatenate(
+            [x[:, start - k : start - k + T] for k in range(lags)], -1
+        )
+    source = start + np.arange(T)[:, None] - np.arange(lags)[None, :]  # (T, lags)
+    select = (source[..., None] == np.arange(T_all)).astype(x.dtype)
+    return jnp.einsum("skt,btd->bskd", select, x).reshape(B, T, lags * D)
 
 
 def _flat_blocks(*windows: jax.Array) -> jax.Array | InputBlocks:
@@ -517,7 +533,7 @@ class LatentRGP(SVIArchitecture):
                     numpyro.factor(
                         "h_init", jnp.sum(Normal(0.0, 1.0).log_prob(h[:, :L]))
                     )
-                X = _flat_blocks(lag_windows(h, L, L - 1, T), exo)
+                X = _flat_blocks(lag_windows(h, L, L - 1, T, one_hot=True), exo)
                 with handlers.scope(prefix="f"):
                     f_mean, f_var = sparse_gp_model(
                         X, d_out=D, config=config.transition
@@ -530,7 +546,8 @@ class LatentRGP(SVIArchitecture):
                 )
                 with handlers.scale(scale=sub):
                     numpyro.factor("ell_h", jnp.sum(ell_h * m))
-            exo = lag_windows(h, L, L, T)  # h̄_t: input of the next layer / of g
+            # h̄_t: input of the next layer / of g
+            exo = lag_windows(h, L, L, T, one_hot=True)
         P = y.shape[-1]
         Xg = _flat_blocks(
             exo,
@@ -610,7 +627,7 @@ class LatentRGP(SVIArchitecture):
                     sparse_gp_guide(
                         d_in=L * D + exo.shape[-1], d_out=D, config=config.transition
                     )
-            exo = lag_windows(h, L, L, T)
+            exo = lag_windows(h, L, L, T, one_hot=True)
         with handlers.scope(prefix="g"):
             sparse_gp_guide(
                 d_in=exo.shape[-1]

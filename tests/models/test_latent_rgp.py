@@ -15,7 +15,7 @@ from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import DivergenceError
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
-from rgp_zoo.models.latent_rgp import Config
+from rgp_zoo.models.latent_rgp import Config, lag_windows
 from rgp_zoo.models.recognition import (
     EncoderConfig,
     RecognitionConfig,
@@ -240,6 +240,23 @@ def _assert_same_terms(a: dict[str, float], b: dict[str, float]) -> None:
         np.testing.assert_allclose(
             b[name], a[name], rtol=1e-10, atol=1e-10, err_msg=name
         )
+
+
+@pytest.mark.parametrize("lags, start, T", [(1, 0, 7), (4, 3, 9), (5, 6, 4)])
+def test_one_hot_lag_windows_equal_the_slices_with_their_gradient(lags, start, T):
+    x = jnp.asarray(np.random.default_rng(lags).standard_normal((3, start + T + 2, 2)))
+    w = jnp.asarray(np.random.default_rng(7).standard_normal((3, T, lags * 2)))
+    # the layout: step s, lag k holds frame start + s - k
+    sliced = lag_windows(x, lags, start, T)
+    assert np.array_equal(sliced[1, 2, 2 * (lags - 1):], x[1, start + 2 - (lags - 1)])
+    np.testing.assert_array_equal(lag_windows(x, lags, start, T, one_hot=True), sliced)
+
+    def loss(x, one_hot):
+        return jnp.sum(jnp.sin(lag_windows(x, lags, start, T, one_hot=one_hot)) * w)
+
+    np.testing.assert_allclose(jax.grad(loss)(x, True), jax.grad(loss)(x, False),
+                               rtol=1e-15, atol=1e-15)
+    assert lag_windows(x, 0, start, T, one_hot=True).shape == (3, T, 0)
 
 
 def test_padding_a_subsequence_leaves_the_elbo_unchanged(latent_sine):
