@@ -98,6 +98,25 @@ def _loss_agreement(rows: list[dict]) -> str:
     return f"{worst:.1e} relative" if worst > 0 else "every digit"
 
 
+def _profile_cross_check(report: dict) -> str:
+    """The same ratios from the compile-options table, measured minutes apart."""
+    rows = {r["label"]: r["profiles"] for r in report.get("compile_profiles", {}).get("rows", [])}
+    ref = rows.pop("gp_narx (B = 500 windows)", None)
+    rows = {k: v for k, v in rows.items() if not k.startswith("gp_narx")}
+    if ref is None or not rows:
+        return ""
+    ratios = ", ".join(
+        f"{label} {p['balanced']['ms_step'] / ref['balanced']['ms_step']:.2f}"
+        for label, p in rows.items()
+    )
+    return (" The compile-options table below times the same steps again, minutes "
+            f"later in the same run (`balanced`, x NARX from its medians): {ratios}. "
+            "The ratio moves with the state of the shared machine between the two "
+            "measurements (a likely cause, not verified: the latent steps' hundreds of "
+            "small kernels suffer more from a busy neighbour than GP-NARX's few large "
+            "products), so read both.")
+
+
 def _cached_first_step(report: dict) -> str:
     cc = report.get("compile_cache", {})
     if cc.get("status") != "ok":
@@ -447,7 +466,7 @@ def render(report: dict) -> str:
             "",
             f"Target ≤ 2x NARX: worst {narx:.2f}x ({_target(narx <= 2)}); compile "
             f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)})" + _cached_first_step(report)
-            + ".",
+            + "." + _profile_cross_check(report),
             "",
         ]
 
