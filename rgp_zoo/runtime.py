@@ -168,10 +168,11 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
 
 
 #: XLA CPU compiler options per profile (``docs/performance.md``, *Compile options*).
-#: Measured on the 2-core machines, per SVI step against XLA's defaults (same process):
-#: ``balanced`` (LLVM at -O1) compiles 12-25 % faster at the same step time (0.95-0.99x);
-#: ``fast-compile`` (also XLA's older loop emitters) compiles 40-55 % faster and
-#: steps 7-17 % slower: for tests and short fits, where compiling is most of the time.
+#: Measured on the 2-core machines, per SVI step against XLA's defaults (same process,
+#: GP-NARX, latent RGP, GP-SSM): ``balanced`` (LLVM at -O1) compiles in 0.8-1.0x the
+#: time at 0.98-1.02x the step time; ``fast-compile`` (also XLA's older loop emitters)
+#: compiles in 0.5-0.65x the time at 1.07-1.20x the step time: for tests and short
+#: fits, where compiling is most of the time.
 COMPILE_PROFILES: dict[str, tuple[str, ...]] = {
     "xla": (),
     "balanced": ("--xla_backend_optimization_level=1",),

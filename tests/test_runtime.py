@@ -151,3 +151,15 @@ def test_compile_profile_is_not_applied_on_an_unverified_jaxlib(monkeypatch):
     with pytest.warns(RuntimeWarning, match="not applied.*jaxlib 0.99.0"):
         assert rgp_zoo.set_compile_profile("fast-compile") == "xla"
     assert os.environ["XLA_FLAGS"] == ""
+
+
+def test_the_cli_run_warns_when_the_backend_already_started(monkeypatch):
+    import jax.numpy as jnp
+
+    from rgp_zoo.bench.cli import main
+
+    jnp.zeros(1).block_until_ready()  # the backend has started
+    monkeypatch.setenv("XLA_FLAGS", "")  # as if the profile had not been chosen yet
+    with pytest.warns(UserWarning, match="after JAX's backend started.*in force"):
+        assert main(["run", "--suite", "no_such_suite", "--no-progress"]) == 2
+    assert os.environ["XLA_FLAGS"] == ""

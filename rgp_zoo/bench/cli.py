@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from rgp_zoo.runtime import COMPILE_PROFILES
@@ -298,7 +299,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run" and not getattr(args, "float32", False):
         rgp_zoo.enable_x64()
     if args.command == "run":
-        rgp_zoo.set_compile_profile(args.compile_profile)  # before JAX's backend starts
+        try:  # before JAX's backend starts
+            rgp_zoo.set_compile_profile(args.compile_profile)
+        except RuntimeError as exc:  # main() called from a program that computed already
+            warnings.warn(f"{exc}; running with the XLA options in force", stacklevel=2)
         rgp_zoo.enable_compilation_cache()  # workers load steps compiled before
     try:
         if args.command == "run":
