@@ -298,12 +298,15 @@ def lag_windows(
         start: position of the most recent frame of step 0's window.
         T: number of steps.
         one_hot: build the windows as one product with a constant 0/1 matrix
-            ``(T, lags, T_all)`` instead of ``lags`` slices. The values are the same
-            (each entry is one frame times 1 plus zeros) and the reverse pass is one
-            product instead of ``lags`` padded slices: for the latent windows,
-            which gradients flow through, that is 46-86 fewer fused kernels in
-            the latent RGP's step, 0.4-1.3 s less compile (``docs/performance.md``).
-            It costs ``B·T·lags·T_all·D`` multiply-adds: for small ``D``.
+            ``(T, lags, T_all)`` instead of one gather. The values are the same
+            (each entry is one frame times 1 plus zeros); the reverse pass is one
+            product instead of a scatter-add. For the latent windows, which
+            gradients flow through: it costs ``B·T·lags·T_all·D`` multiply-adds,
+            so for small ``D``.
+
+    Both forms are one operation where ``lags`` slices and a concatenation were:
+    with their transposes, 125 of the 900 fused kernels of the latent RGP's step
+    and about 2 s of its compile time (``docs/performance.md``, *Compile anatomy*).
 
     Returns:
         ``(B, T, lags·D)``, most recent first (the layout of
@@ -312,11 +315,12 @@ def lag_windows(
     B, T_all, D = x.shape
     if lags == 0:
         return jnp.zeros((B, T, 0), x.dtype)
-    if not one_hot:
-        return jnp.concatenate(
-            [x[:, start - k : start - k + T] for k in range(lags)], -1
-        )
     source = start + np.arange(T)[:, None] - np.arange(lags)[None, :]  # (T, lags)
+    if not one_hot:
+        # in range by construction: "clip" skips the out-of-bounds masking pass
+        return jnp.take(x, source.reshape(-1), axis=1, mode="clip").reshape(
+            B, T, lags * D
+        )
     select = (source[..., None] == np.arange(T_all)).astype(x.dtype)
     return jnp.einsum("skt,btd->bskd", select, x).reshape(B, T, lags * D)
 

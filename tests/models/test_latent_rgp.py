@@ -243,20 +243,27 @@ def _assert_same_terms(a: dict[str, float], b: dict[str, float]) -> None:
 
 
 @pytest.mark.parametrize("lags, start, T", [(1, 0, 7), (4, 3, 9), (5, 6, 4)])
-def test_one_hot_lag_windows_equal_the_slices_with_their_gradient(lags, start, T):
-    x = jnp.asarray(np.random.default_rng(lags).standard_normal((3, start + T + 2, 2)))
+def test_lag_windows_gather_and_one_hot_forms_with_their_gradients(lags, start, T):
+    x = np.random.default_rng(lags).standard_normal((3, start + T + 2, 2))
     w = jnp.asarray(np.random.default_rng(7).standard_normal((3, T, lags * 2)))
-    # the layout: step s, lag k holds frame start + s - k
-    sliced = lag_windows(x, lags, start, T)
-    assert np.array_equal(sliced[1, 2, 2 * (lags - 1):], x[1, start + 2 - (lags - 1)])
-    np.testing.assert_array_equal(lag_windows(x, lags, start, T, one_hot=True), sliced)
+    # the layout: step s, lag k holds frame start + s - k (most recent first)
+    ref = np.concatenate([x[:, start - k : start - k + T] for k in range(lags)], -1)
+    x = jnp.asarray(x)
+    for one_hot in (False, True):
+        np.testing.assert_array_equal(lag_windows(x, lags, start, T, one_hot=one_hot), ref)
 
-    def loss(x, one_hot):
-        return jnp.sum(jnp.sin(lag_windows(x, lags, start, T, one_hot=one_hot)) * w)
+    def loss(x, how):
+        if how == "reference":
+            win = jnp.concatenate([x[:, start - k : start - k + T] for k in range(lags)], -1)
+        else:
+            win = lag_windows(x, lags, start, T, one_hot=how == "one_hot")
+        return jnp.sum(jnp.sin(win) * w)
 
-    np.testing.assert_allclose(jax.grad(loss)(x, True), jax.grad(loss)(x, False),
-                               rtol=1e-15, atol=1e-15)
-    assert lag_windows(x, 0, start, T, one_hot=True).shape == (3, T, 0)
+    expected = jax.grad(loss)(x, "reference")
+    for how in ("gather", "one_hot"):
+        np.testing.assert_allclose(jax.grad(loss)(x, how), expected, rtol=1e-15, atol=1e-15)
+    for one_hot in (False, True):
+        assert lag_windows(x, 0, start, T, one_hot=one_hot).shape == (3, T, 0)
 
 
 def test_padding_a_subsequence_leaves_the_elbo_unchanged(latent_sine):
