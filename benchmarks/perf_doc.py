@@ -68,21 +68,18 @@ def _anatomy_summary(rows: list[dict]) -> str:
 
 def _profiles_summary(rows: list[dict]) -> str:
     """What the compile-profile table says, in ranges over its configurations."""
-    def rng(profile: str, key: str) -> tuple[float, float]:
-        if key == "compile":
-            v = [r["profiles"][profile]["compile_s"] / r["profiles"]["xla"]["compile_s"]
-                 for r in rows]
-        else:
-            v = [r["profiles"][profile]["x_xla"] for r in rows]
-        return min(v), max(v)
+    def span(values: list[float]) -> str:
+        return f"{min(values):.2f}–{max(values):.2f}x"
 
     out = []
     for profile in rows[0]["profiles"]:
         if profile == "xla":
             continue
-        (c0, c1), (s0, s1) = rng(profile, "compile"), rng(profile, "step")
-        out.append(f"`{profile}` compiles in {c0:.2f}–{c1:.2f}x the time of XLA's "
-                   f"defaults and steps in {s0:.2f}–{s1:.2f}x")
+        compile_x = [r["profiles"][profile]["compile_s"] / r["profiles"]["xla"]["compile_s"]
+                     for r in rows]
+        step_x = [r["profiles"][profile]["x_xla"] for r in rows]
+        out.append(f"`{profile}` compiles in {span(compile_x)} the time of XLA's "
+                   f"defaults and steps in {span(step_x)}")
     slow = max(r["profiles"]["fast-compile"]["compile_s"] for r in rows
                if "fast-compile" in r["profiles"])
     return ("; ".join(out) + f". The slowest step compiles in {slow:.1f} s under "

@@ -164,12 +164,29 @@ def configurations() -> dict[str, tuple[str, object, int]]:
 ROUNDS, STEPS_PER_ROUND = 6, 20
 
 
-def _interleaved_ms(setups: dict[str, object], rounds: int, steps: int) -> dict[str, list[float]]:
-    """ms per step of each prepared step, in rounds that alternate the rows.
+def prepared(label: str, train):  # noqa: ANN001, ANN201
+    """:func:`~rgp_zoo.infer.fit.prepare_svi` of configuration ``label`` on ``train``."""
+    from rgp_zoo.infer.config import TrainConfig
+    from rgp_zoo.infer.fit import prepare_svi
+    from rgp_zoo.models import get_architecture
+
+    name, cfg, batch = configurations()[label]
+    arch = get_architecture(name)
+    return prepare_svi(arch, arch.training_data(train, cfg), cfg,
+                       TrainConfig(batch_size=batch), seed=0)
+
+
+def _interleaved_ms(
+    setups: dict[str, object], rounds: int, steps: int
+) -> tuple[dict[str, list[float]], dict[str, float]]:
+    """ms per step of each prepared step, in rounds that alternate the rows, and
+    each row's loss after its last step.
 
     The machines are shared and their speed drifts over minutes, so rows timed one
     after another are not comparable; within a round every row sees the same
-    conditions, and the per-round ratios are what ``x NARX`` reports.
+    conditions, and the per-round ratios are what ``x NARX`` reports. Every row
+    steps through the same keys and minibatch schedule from its setup's state
+    (which the step donates).
     """
     from rgp_zoo.infer.fit import batch_schedule
 
@@ -181,6 +198,7 @@ def _interleaved_ms(setups: dict[str, object], rounds: int, steps: int) -> dict[
         train_all = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
         state[label] = [setup.uparams, setup.opt_state, sched, keys, train_all]
     out: dict[str, list[float]] = {label: [] for label in setups}
+    losses: dict[str, float] = {}
     for r in range(rounds):
         for label, setup in setups.items():
             up, opt, sched, keys, mask = state[label]
@@ -191,7 +209,8 @@ def _interleaved_ms(setups: dict[str, object], rounds: int, steps: int) -> dict[
             loss.block_until_ready()
             out[label].append(1000.0 * (time.perf_counter() - t0) / steps)
             state[label][:2] = [up, opt]
-    return out
+            losses[label] = float(loss)
+    return out, losses
 
 
 def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
@@ -204,8 +223,6 @@ def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
     (median over rounds), ``ms_step_min``, ``compile_s``, ``init_s``, ``x_narx``
     (median over rounds of the row's ms/step over the GP-NARX row's in that round).
     """
-    from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models import get_architecture
 
     train = _data(4, 300, D_Y, D_U)
@@ -213,12 +230,10 @@ def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
     for label, (name, cfg, batch) in configurations().items():
         if only and label not in only and label != NARX_LABEL:
             continue
-        arch = get_architecture(name)
-        res = _time_fit(arch, train, cfg, steps, batch)
-        setups[label] = prepare_svi(arch, arch.training_data(train, cfg), cfg,
-                                    TrainConfig(batch_size=batch), seed=0)
+        res = _time_fit(get_architecture(name), train, cfg, steps, batch)
+        setups[label] = prepared(label, train)
         out.append({"label": label, **res, "fit_ms_step": res["ms_step"]})
-    rounds = _interleaved_ms(setups, ROUNDS, STEPS_PER_ROUND)
+    rounds, _ = _interleaved_ms(setups, ROUNDS, STEPS_PER_ROUND)
     ref = np.asarray(rounds[NARX_LABEL])
     for r in out:
         ms = np.asarray(rounds[r["label"]])
@@ -228,15 +243,23 @@ def measure(steps: int = 200, only: tuple[str, ...] = ()) -> list[dict]:
     return out
 
 
-def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
-    """XLA compile seconds of ``jit(fn)`` (traced and lowered first, not timed) and
-    the fused kernels and while loops of the optimised program."""
-    lowered = (fn if hasattr(fn, "trace") else jax.jit(fn)).trace(*args).lower()
+def timed_compile(lowered, options: dict | None = None):  # noqa: ANN001, ANN201
+    """The executable of ``lowered`` (XLA ``compiler_options``: ``options``) and its
+    XLA compile seconds, fused kernels and while loops."""
     jax.clear_caches()  # an executable compiled earlier in this process is reused
     t0 = time.perf_counter()
-    hlo = lowered.compile().as_text()
-    return {"compile_s": time.perf_counter() - t0, "fusions": hlo.count(" fusion("),
-            "loops": hlo.count(" while(")}
+    compiled = lowered.compile(compiler_options=options)
+    seconds = time.perf_counter() - t0
+    hlo = compiled.as_text()
+    return compiled, {"compile_s": seconds, "fusions": hlo.count(" fusion("),
+                      "loops": hlo.count(" while(")}
+
+
+def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
+    """:func:`timed_compile`'s numbers for ``jit(fn)`` (traced and lowered first,
+    not timed)."""
+    lowered = (fn if hasattr(fn, "trace") else jax.jit(fn)).trace(*args).lower()
+    return timed_compile(lowered)[1]
 
 
 ANATOMY_PARTS = ("loss", "loss + grad", "step")
@@ -255,18 +278,16 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
     """
     from numpyro.infer import TraceMeanField_ELBO
 
-    from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import batch_schedule, prepare_svi, svi_loss
+    from rgp_zoo.infer.fit import batch_schedule, svi_loss
     from rgp_zoo.models import get_architecture
 
     train = _data(4, 300, D_Y, D_U)
     out = []
-    for label, (name, cfg, batch) in configurations().items():
+    for label, (name, cfg, _) in configurations().items():
         if only and label not in only:
             continue
         arch = get_architecture(name)
-        setup = prepare_svi(arch, arch.training_data(train, cfg), cfg,
-                            TrainConfig(batch_size=batch), seed=0)
+        setup = prepared(label, train)
         idx = batch_schedule(setup.n_total, setup.batch_size, 1, 1)[0]
         minibatch = {k: jnp.take(v, idx, axis=0) for k, v in setup.data.items()}
         loss = svi_loss(arch, cfg, setup.n_total, TraceMeanField_ELBO())

@@ -919,64 +919,53 @@ def work_compile_profiles(task: dict) -> dict:
     steps from the same initial state (``x xla``: per-round median of the
     profile's ms/step over the ``xla`` profile's).
     """
+    import dataclasses
+
     import jax
     import jax.numpy as jnp
     import numpy as np
 
     _set_precision("f64")
-    from perf_latent import D_U, D_Y, _data, configurations  # noqa: PLC0415
+    from perf_latent import (  # noqa: PLC0415
+        D_U,
+        D_Y,
+        _data,
+        _interleaved_ms,
+        prepared,
+        timed_compile,
+    )
     from rgp_zoo.infer.config import TrainConfig
     from rgp_zoo.infer.fit import batch_schedule, prepare_svi
     from rgp_zoo.models import get_architecture
-    from rgp_zoo.runtime import COMPILE_PROFILES
 
-    setups = {}
     X, Y = synthetic_windows(N_WINDOWS, MOCAP[0], P_OUT, np.float64)
-    arch = get_architecture("gp_narx")
-    setups["gp_narx mocap (B = 1024)"] = prepare_svi(
-        arch, {"X": X, "Y": Y}, narx_config(MOCAP[0], MOCAP[1], "analytic"),
-        TrainConfig(batch_size=MOCAP[2]), seed=0)
+    setups = {"gp_narx mocap (B = 1024)": prepare_svi(
+        get_architecture("gp_narx"), {"X": X, "Y": Y},
+        narx_config(MOCAP[0], MOCAP[1], "analytic"), TrainConfig(batch_size=MOCAP[2]),
+        seed=0)}
     train = _data(4, 300, D_Y, D_U)
-    for label in PROFILE_ROWS:
-        name, cfg, batch = configurations()[label]
-        arch = get_architecture(name)
-        setups[label] = prepare_svi(arch, arch.training_data(train, cfg), cfg,
-                                    TrainConfig(batch_size=batch), seed=0)
-    n = PROFILE_ROUNDS * PROFILE_STEPS
+    setups.update({label: prepared(label, train) for label in PROFILE_ROWS})
     rows = []
     for label, s in setups.items():
-        mask = jax.tree.map(lambda _: jnp.asarray(1.0), s.uparams)
-        sched = batch_schedule(s.n_total, s.batch_size, n, 1)
-        keys = jax.random.split(jax.random.PRNGKey(1), n)
-        lowered = s.step.trace(s.uparams, s.opt_state, keys[0], s.data, sched[0], 1e-3,
-                               mask, s.transforms).lower()
+        ones = jax.tree.map(lambda _: jnp.asarray(1.0), s.uparams)
+        lowered = s.step.trace(s.uparams, s.opt_state, jax.random.PRNGKey(1), s.data,
+                               batch_schedule(s.n_total, s.batch_size, 1, 1)[0], 1e-3, ones,
+                               s.transforms).lower()
         init = jax.tree.map(np.asarray, (s.uparams, s.opt_state))
-        compiled, state, ms, res = {}, {}, {}, {}
+        runs, res = {}, {}
         for profile, flags in COMPILE_PROFILES.items():
-            jax.clear_caches()
-            t0 = time.perf_counter()
-            compiled[profile] = lowered.compile(compiler_options=_compiler_options(flags))
-            res[profile] = {"compile_s": time.perf_counter() - t0,
-                            "fusions": compiled[profile].as_text().count(" fusion(")}
-            state[profile] = jax.tree.map(jnp.asarray, init)  # the step donates it
-            ms[profile] = []
-        for r in range(PROFILE_ROUNDS):
-            for profile, step in compiled.items():
-                up, opt = state[profile]
-                t0 = time.perf_counter()
-                for i in range(r * PROFILE_STEPS, (r + 1) * PROFILE_STEPS):
-                    up, opt, loss = step(up, opt, keys[i], s.data, sched[i], 1e-3, mask,
-                                         s.transforms)
-                loss.block_until_ready()
-                ms[profile].append(1000.0 * (time.perf_counter() - t0) / PROFILE_STEPS)
-                state[profile] = (up, opt)
-                res[profile]["loss"] = float(loss)
+            step, res[profile] = timed_compile(lowered, _compiler_options(flags))
+            res[profile].pop("loops")
+            up, opt = jax.tree.map(jnp.asarray, init)  # each run donates its own copy
+            runs[profile] = dataclasses.replace(s, step=step, uparams=up, opt_state=opt)
+        ms, losses = _interleaved_ms(runs, PROFILE_ROUNDS, PROFILE_STEPS)
         ref = np.asarray(ms["xla"])
         for profile, r in res.items():
+            r["loss"] = losses[profile]
             r["ms_step"] = float(np.median(ms[profile]))
             r["x_xla"] = float(np.median(np.asarray(ms[profile]) / ref))
         rows.append({"label": label, "profiles": res})
-        del compiled, state
+        del runs
     return {"rows": rows, "profiles": {k: list(v) for k, v in COMPILE_PROFILES.items()}}
 
 
