@@ -194,9 +194,8 @@ def _interleaved_ms(
     for label, setup in setups.items():
         sched = batch_schedule(setup.n_total, setup.batch_size, rounds * steps, 1)
         keys = np.asarray(jax.random.split(jax.random.PRNGKey(1), rounds * steps))
-        # no frozen sites; weak-typed like fit_svi's mask, so the cached step is reused
-        train_all = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
-        state[label] = [setup.uparams, setup.opt_state, sched, keys, train_all]
+        # no frozen sites, the mask fit_svi builds, so the cached step is reused
+        state[label] = [setup.state, setup.opt_state, sched, keys, setup.freeze_mask()]
     out: dict[str, list[float]] = {label: [] for label in setups}
     losses: dict[str, float] = {}
     for r in range(rounds):
@@ -270,9 +269,10 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
 
     Three programs are compiled ahead of time from the same inputs: the loss
     (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, and
-    the whole step (gradient and Adam over every parameter leaf). Only the XLA
-    compile is timed (the trace and lowering before it are not). Returns one dict
-    per row: ``label``, ``leaves`` (parameter arrays), and per program
+    the whole step (gradient and Adam over the packed parameter state,
+    :mod:`rgp_zoo.infer.packing`). Only the XLA compile is timed (the trace and
+    lowering before it are not). Returns one dict per row: ``label``, ``leaves``
+    (parameter arrays), ``step_arrays`` (arrays of the packed state), and per program
     ``compile_s``, ``fusions`` (fused kernels of the optimised program) and
     ``loops`` (its while loops: scans, and on CPU every threefry random draw).
     """
@@ -292,13 +292,15 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
         minibatch = {k: jnp.take(v, idx, axis=0) for k, v in setup.data.items()}
         loss = svi_loss(arch, cfg, setup.n_total, TraceMeanField_ELBO())
         key = jax.random.PRNGKey(0)
-        loss_args = (setup.uparams, key, minibatch, setup.transforms)
-        ones = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
-        row = {"label": label, "leaves": len(jax.tree.leaves(setup.uparams))}
+        uparams = setup.unpack(setup.state)
+        loss_args = (uparams, key, minibatch, setup.transforms)
+        row = {"label": label, "leaves": len(jax.tree.leaves(uparams)),
+               "step_arrays": len(setup.state)}
         row["loss"] = _xla_compile(loss, *loss_args)
         row["loss + grad"] = _xla_compile(jax.value_and_grad(loss), *loss_args)
-        row["step"] = _xla_compile(setup.step, setup.uparams, setup.opt_state, key,
-                                   setup.data, idx, 1e-3, ones, setup.transforms)
+        row["step"] = _xla_compile(setup.step, setup.state, setup.opt_state, key,
+                                   setup.data, idx, 1e-3, setup.freeze_mask(),
+                                   setup.transforms)
         out.append(row)
     return out
 
@@ -306,7 +308,8 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
 def anatomy_table(rows: list[dict]) -> str:
     """Markdown table of :func:`compile_anatomy`'s rows."""
     head = " | ".join(f"{p}: compile s / fusions / loops" for p in ANATOMY_PARTS)
-    lines = [f"| configuration | parameter arrays | {head} | ms per fusion (step) |",
+    lines = [f"| configuration | parameter arrays (packed) | {head} "
+             "| ms per fusion (step) |",
              "|---|---|" + "---|" * len(ANATOMY_PARTS) + "---|"]
     for r in rows:
         cells = " | ".join(
@@ -314,7 +317,9 @@ def anatomy_table(rows: list[dict]) -> str:
             for p in ANATOMY_PARTS
         )
         per = 1000.0 * r["step"]["compile_s"] / max(r["step"]["fusions"], 1)
-        lines.append(f"| {r['label']} | {r['leaves']} | {cells} | {per:.0f} |")
+        arrays = f"{r['leaves']} ({r['step_arrays']})" if "step_arrays" in r else \
+            str(r["leaves"])
+        lines.append(f"| {r['label']} | {arrays} | {cells} | {per:.0f} |")
     return "\n".join(lines)
 
 

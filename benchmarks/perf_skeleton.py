@@ -104,8 +104,8 @@ def _timed_steps(arch, data, cfg, reps: int) -> dict:  # noqa: ANN001
 
     clear_step_cache()
     setup = prepare_svi(arch, data, cfg, TrainConfig(stages=(Stage(steps=1, learning_rate=1e-3),)), seed=0)
-    mask = jax.tree.map(jnp.ones_like, setup.uparams)
-    up, st = setup.uparams, setup.opt_state
+    mask = setup.freeze_mask()
+    up, st = setup.state, setup.opt_state
     key, idx = jax.random.PRNGKey(0), jnp.zeros((0,), jnp.int32)
     elbo = float(setup.elbo.loss(key, setup.constrain(up), arch.model, arch.guide,
                                  setup.data, config=cfg, n_total=setup.n_total))

@@ -453,10 +453,10 @@ def work_steps(task: dict) -> list[dict]:
         rng = np.random.default_rng(1)
         idx = [rng.permutation(N_WINDOWS)[:b].astype(np.int32) for _ in range(8)]
         keys = np.asarray(jax.random.split(jax.random.PRNGKey(2), 8))
-        mask = jax.tree.map(lambda _: np.asarray(1.0, dtype), setup.uparams)
+        mask = setup.freeze_mask()
         # the step donates its state: keep a copy of the initial parameters
-        params0 = jax.tree.map(np.array, setup.constrain(setup.uparams))
-        st = {"np": [setup.uparams, setup.opt_state], "i": 0}
+        params0 = jax.tree.map(np.array, setup.constrain(setup.state))
+        st = {"np": [setup.state, setup.opt_state], "i": 0}
 
         def np_step():
             i = st["i"] = st["i"] + 1
@@ -600,7 +600,7 @@ def work_rollout(task: dict) -> dict:
     X, Y = synthetic_windows(2000, L * D, D, np.float64)
     config = narx_config(L * D, M, "analytic")
     setup = prepare_svi(arch, {"X": X, "Y": Y}, config, TrainConfig(batch_size=256))
-    params = {k: np.asarray(v) for k, v in setup.constrain(setup.uparams).items()}
+    params = {k: np.asarray(v) for k, v in setup.constrain(setup.state).items()}
     rng = np.random.default_rng(0)
     params["f/q_loc"] = 0.3 * rng.standard_normal(params["f/q_loc"].shape)
     fitted = FittedModel(architecture="gp_narx", config=config, params=params)
@@ -772,10 +772,10 @@ def work_scaling(task: dict) -> dict:
             arch, {"X": X, "Y": Y}, narx_config(d_in, m, est), TrainConfig(batch_size=b)
         )
         rng = np.random.default_rng(0)
-        mask = jax.tree.map(lambda _: np.asarray(1.0), setup.uparams)
+        mask = setup.freeze_mask()
         key = np.asarray(jax.random.PRNGKey(0))
         steps_per_epoch = max(n // b, 1)
-        state = [setup.uparams, setup.opt_state]
+        state = [setup.state, setup.opt_state]
 
         def epoch(steps: int) -> None:
             perm = rng.permutation(n)
@@ -947,17 +947,16 @@ def work_compile_profiles(task: dict) -> dict:
     setups.update({label: prepared(label, train) for label in PROFILE_ROWS})
     rows = []
     for label, s in setups.items():
-        ones = jax.tree.map(lambda _: jnp.asarray(1.0), s.uparams)
-        lowered = s.step.trace(s.uparams, s.opt_state, jax.random.PRNGKey(1), s.data,
-                               batch_schedule(s.n_total, s.batch_size, 1, 1)[0], 1e-3, ones,
-                               s.transforms).lower()
-        init = jax.tree.map(np.asarray, (s.uparams, s.opt_state))
+        lowered = s.step.trace(s.state, s.opt_state, jax.random.PRNGKey(1), s.data,
+                               batch_schedule(s.n_total, s.batch_size, 1, 1)[0], 1e-3,
+                               s.freeze_mask(), s.transforms).lower()
+        init = jax.tree.map(np.asarray, (s.state, s.opt_state))
         runs, res = {}, {}
         for profile, flags in COMPILE_PROFILES.items():
             step, res[profile] = timed_compile(lowered, _compiler_options(flags))
             res[profile].pop("loops")
             up, opt = jax.tree.map(jnp.asarray, init)  # each run donates its own copy
-            runs[profile] = dataclasses.replace(s, step=step, uparams=up, opt_state=opt)
+            runs[profile] = dataclasses.replace(s, step=step, state=up, opt_state=opt)
         ms, losses = _interleaved_ms(runs, PROFILE_ROUNDS, PROFILE_STEPS)
         ref = np.asarray(ms["xla"])
         for profile, r in res.items():

@@ -5,8 +5,9 @@ traced arguments, so changing stage does not recompile. Minibatches are drawn on
 host (one permutation per epoch, seeded) and gathered on the device inside the step;
 the training arrays are an argument of the step, not a constant baked into it, so
 the compiled step is cached across fits of the same architecture, config and data
-shapes (seeds, tests, benchmark tasks). The step donates its parameter and
-optimiser-state buffers.
+shapes (seeds, tests, benchmark tasks). The step's parameter state is packed
+(:mod:`rgp_zoo.infer.packing`: the small arrays in one vector, which the optimiser
+updates as one) and, with the optimiser state, donated.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from numpyro.optim import optax_to_numpyro
 
 from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.infer.config import TrainConfig
+from rgp_zoo.infer.packing import ParamPacking
 from rgp_zoo.models.base import FittedModel
 
 __all__ = [
@@ -116,10 +118,12 @@ class SVISetup:
     """Everything :func:`fit_svi` needs to run SVI steps, built by :func:`prepare_svi`.
 
     Attributes:
-        step: the jit-compiled step ``(uparams, opt_state, key, data, idx, lr,
-            mask, transforms) -> (uparams, opt_state, loss)``; ``uparams`` and
-            ``opt_state`` are donated (their buffers are reused for the result).
-        uparams: initial unconstrained parameters.
+        step: the jit-compiled step ``(state, opt_state, key, data, idx, lr,
+            mask, transforms) -> (state, opt_state, loss)``; ``state`` (the packed
+            unconstrained parameters) and ``opt_state`` are donated (their buffers
+            are reused for the result); ``mask`` is :meth:`freeze_mask`'s.
+        state: initial unconstrained parameters, packed (:attr:`packing`).
+        packing: how the parameter tree maps to ``state``.
         opt_state: initial optimiser state.
         data: the training arrays on the device (the step gathers ``data[idx]``).
         transforms: unconstrained → constrained transforms per site (a pytree, so
@@ -132,7 +136,8 @@ class SVISetup:
     """
 
     step: Callable[..., tuple[Any, Any, jax.Array]]
-    uparams: dict[str, Any]
+    state: tuple[jax.Array, ...]
+    packing: ParamPacking
     opt_state: Any
     data: dict[str, jax.Array]
     transforms: dict[str, Any]
@@ -142,9 +147,20 @@ class SVISetup:
     full_batch: bool
     elbo: TraceMeanField_ELBO
 
-    def constrain(self, uparams: dict[str, Any]) -> dict[str, Any]:
-        """Constrained parameter values."""
-        return transform_fn(self.transforms, uparams)
+    def unpack(self, state: tuple[jax.Array, ...]) -> dict[str, Any]:
+        """Unconstrained parameters by site name, from a packed ``state``."""
+        return self.packing.unpack(state)
+
+    def constrain(self, state: tuple[jax.Array, ...]) -> dict[str, Any]:
+        """Constrained parameters by site name, from a packed ``state``."""
+        return transform_fn(self.transforms, self.unpack(state))
+
+    def freeze_mask(self, patterns: tuple[str, ...] = ()) -> tuple[jax.Array, ...]:
+        """The step's ``mask``: 0 for the sites whose names contain one of
+        ``patterns`` (held fixed), 1 elsewhere, in the layout of ``state``."""
+        packing = self.packing  # structure only: ``state`` may have been donated
+        names = jax.tree.unflatten(packing.treedef, [0.0] * len(packing.shapes))
+        return packing.pack_mask(_freeze_mask(names, patterns))
 
 
 # Compiled steps keyed on everything the step closes over (architecture, config,
@@ -167,13 +183,13 @@ def clear_step_cache() -> None:
 
 
 def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
-               full_batch: bool) -> tuple | None:
+               full_batch: bool, packing: ParamPacking) -> tuple | None:
     """A hashable key of what the step closes over, or ``None`` (then no caching)."""
     try:
         key = (
             type(arch), tuple(sorted(vars(arch).items())), config, n_total, full_batch,
             int(train_config.num_particles), train_config.clip_norm,
-            bool(jax.config.jax_enable_x64),
+            bool(jax.config.jax_enable_x64), packing,
         )
         hash(key)
     except TypeError:  # an unhashable config or architecture state
@@ -186,7 +202,8 @@ def svi_loss(
 ) -> Callable[..., jax.Array]:
     """The loss the step differentiates: ``loss(uparams, key, batch, transforms)``.
 
-    ``uparams`` are the unconstrained parameters, ``batch`` a minibatch of the
+    ``uparams`` are the unconstrained parameters by site name (the step unpacks
+    its state into them: :meth:`SVISetup.unpack`), ``batch`` a minibatch of the
     architecture's training arrays, ``transforms`` the constraint transforms of
     :class:`SVISetup`; the value is the negative ELBO scaled to ``n_total``.
     """
@@ -202,8 +219,10 @@ def svi_loss(
 
 def _build_step(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, full_batch: bool,
+    packing: ParamPacking,
 ) -> tuple[Callable[..., Any], TraceMeanField_ELBO, optax.GradientTransformation]:
-    """The jitted step, its ELBO and its optimiser (which initialises the state)."""
+    """The jitted step over packed parameters, its ELBO and its optimiser (which
+    initialises the state)."""
     elbo = TraceMeanField_ELBO(num_particles=train_config.num_particles)
     transforms = [optax.scale_by_adam()]
     if train_config.clip_norm is not None:
@@ -211,17 +230,20 @@ def _build_step(
     tx = optax.chain(*transforms)
     loss_fn = svi_loss(arch, config, n_total, elbo)
 
-    def step(up, opt_state, k, data, idx, lr, mask, tfs):  # noqa: ANN001, ANN202
+    def packed_loss(state, k, batch, tfs):  # noqa: ANN001, ANN202
+        return loss_fn(packing.unpack(state), k, batch, tfs)
+
+    def step(state, opt_state, k, data, idx, lr, mask, tfs):  # noqa: ANN001, ANN202
         # host-drawn indices are in range: "clip" gathers without the masking pass
         # over the batch that the default out-of-bounds mode ("fill") adds
         batch = data if full_batch else {
             name: jnp.take(v, idx, axis=0, mode="clip") for name, v in data.items()
         }
-        loss, grads = jax.value_and_grad(loss_fn)(up, k, batch, tfs)
+        loss, grads = jax.value_and_grad(packed_loss)(state, k, batch, tfs)
         grads = jax.tree.map(lambda g, m: g * m, grads, mask)
-        updates, opt_state = tx.update(grads, opt_state, up)
-        up = jax.tree.map(lambda p, u, m: p - lr * m * u, up, updates, mask)
-        return up, opt_state, loss
+        updates, opt_state = tx.update(grads, opt_state, state)
+        state = jax.tree.map(lambda p, u, m: p - lr * m * u, state, updates, mask)
+        return state, opt_state, loss
 
     return jax.jit(step, donate_argnums=(0, 1)), elbo, tx
 
@@ -244,21 +266,9 @@ def prepare_svi(
     full_batch = batch_size is None or batch_size >= n_total
     b = n_total if full_batch else int(batch_size)
     data = {k: jnp.asarray(v) for k, v in data_np.items()}
-    cache_key = _cache_key(arch, config, train_config, n_total, full_batch)
-    cached = _STEP_CACHE.get(cache_key) if cache_key is not None else None
-    if cached is not None:
-        _STEP_CACHE.move_to_end(cache_key)
-        _STEP_CACHE_STATS["hits"] += 1
-        step, elbo, tx = cached
-    else:
-        step, elbo, tx = _build_step(arch, config, train_config, n_total, full_batch)
-        if cache_key is not None:
-            _STEP_CACHE_STATS["misses"] += 1
-            _STEP_CACHE[cache_key] = (step, elbo, tx)
-            while len(_STEP_CACHE) > _STEP_CACHE_SIZE:
-                _STEP_CACHE.popitem(last=False)
     svi = SVI(
-        arch.model, arch.guide, optax_to_numpyro(optax.identity()), elbo,
+        arch.model, arch.guide, optax_to_numpyro(optax.identity()),
+        TraceMeanField_ELBO(num_particles=train_config.num_particles),
         config=config, n_total=n_total,
     )
     key = jax.random.PRNGKey(seed)
@@ -267,11 +277,28 @@ def prepare_svi(
     init_params = {
         k: jnp.asarray(v) for k, v in arch.init_params(data_np, config, seed).items()
     }
-    state = svi.init(init_key, init_batch, init_params=init_params or None)
-    uparams = svi.optim.get_params(state.optim_state)
+    svi_state = svi.init(init_key, init_batch, init_params=init_params or None)
+    uparams = svi.optim.get_params(svi_state.optim_state)
     transforms = svi.constrain_fn.args[0]
+    packing = ParamPacking.of(uparams)
+    cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing)
+    cached = _STEP_CACHE.get(cache_key) if cache_key is not None else None
+    if cached is not None:
+        _STEP_CACHE.move_to_end(cache_key)
+        _STEP_CACHE_STATS["hits"] += 1
+        step, elbo, tx = cached
+    else:
+        step, elbo, tx = _build_step(
+            arch, config, train_config, n_total, full_batch, packing
+        )
+        if cache_key is not None:
+            _STEP_CACHE_STATS["misses"] += 1
+            _STEP_CACHE[cache_key] = (step, elbo, tx)
+            while len(_STEP_CACHE) > _STEP_CACHE_SIZE:
+                _STEP_CACHE.popitem(last=False)
+    state = packing.pack(uparams)
     return SVISetup(
-        step=step, uparams=uparams, opt_state=tx.init(uparams), data=data,
+        step=step, state=state, packing=packing, opt_state=tx.init(state), data=data,
         transforms=transforms, n_total=n_total, n_obs=int(arch.n_obs(data_np, config)),
         batch_size=b, full_batch=full_batch, elbo=elbo,
     )
@@ -316,7 +343,7 @@ def fit_svi(
     setup = prepare_svi(arch, data_np, config, train_config, seed=seed)
     step, data, tfs = setup.step, setup.data, setup.transforms
     n_total, n_obs, full_batch = setup.n_total, setup.n_obs, setup.full_batch
-    uparams, opt_state = setup.uparams, setup.opt_state
+    state, opt_state = setup.state, setup.opt_state
     key, _ = jax.random.split(jax.random.PRNGKey(seed))
 
     total = train_config.total_steps
@@ -326,7 +353,7 @@ def fit_svi(
     step_keys = np.asarray(jax.random.split(key, total))
     lrs, masks, stage_of = [], [], []
     for i, stage in enumerate(train_config.stages):
-        mask = _freeze_mask(uparams, stage.freeze)
+        mask = setup.freeze_mask(stage.freeze)
         for _ in range(stage.steps):
             lrs.append(stage.learning_rate)
             masks.append(mask)
@@ -338,14 +365,14 @@ def fit_svi(
 
         bar = tqdm(total=total, desc="SVI", leave=False)
     losses: list[jax.Array] = []
-    snapshot = (0, _copy_tree(uparams), _copy_tree(opt_state))
+    snapshot = (0, _copy_tree(state), _copy_tree(opt_state))
     check_every = 50
     compile_seconds = 0.0
     last_finite = float("nan")
     for i in range(total):
         t0 = time.perf_counter() if i == 0 else 0.0
-        uparams, opt_state, loss = step(
-            uparams, opt_state, step_keys[i], data, schedule[i], lrs[i], masks[i], tfs
+        state, opt_state, loss = step(
+            state, opt_state, step_keys[i], data, schedule[i], lrs[i], masks[i], tfs
         )
         losses.append(loss)
         if i == 0:
@@ -358,7 +385,7 @@ def fit_svi(
                           arch, config, last_finite)
             last_finite = float(-chunk[-1] / n_obs)
             if i + 1 < total:
-                snapshot = (i + 1, _copy_tree(uparams), _copy_tree(opt_state))
+                snapshot = (i + 1, _copy_tree(state), _copy_tree(opt_state))
             if callback is not None:
                 for j, v in enumerate(chunk):
                     callback(i + 1 - len(chunk) + j, float(-v / n_obs))
@@ -369,7 +396,7 @@ def fit_svi(
         bar.close()
     trace = -np.asarray(jnp.stack(losses)) / n_obs
     trace = trace[:: train_config.log_every]
-    params = _numpy_params(jax.device_get(setup.constrain(uparams)))
+    params = _numpy_params(jax.device_get(setup.constrain(state)))
     return FittedModel(
         architecture=arch.name,
         config=config,
@@ -405,6 +432,6 @@ def _diagnose(
                 batch, config=config, n_total=setup.n_total,
             )
             bad_terms = sorted(k for k, v in terms.items() if not np.isfinite(float(v)))
-            raise DivergenceError(i, finite, _nonfinite(up), bad_terms)
+            raise DivergenceError(i, finite, _nonfinite(setup.unpack(up)), bad_terms)
         finite = float(-loss / n_obs)
-    raise DivergenceError(len(losses) - 1, finite, _nonfinite(up), [])
+    raise DivergenceError(len(losses) - 1, finite, _nonfinite(setup.unpack(up)), [])

@@ -176,17 +176,17 @@ def test_compiled_fit_step_loss_matches_the_reference(estimator):
     setup = prepare_svi(
         GPNARX(), {"X": X, "Y": Y}, cfg, TrainConfig(batch_size=B), seed=3
     )
-    params = {k: np.asarray(v) for k, v in setup.constrain(setup.uparams).items()}
+    params = {k: np.asarray(v) for k, v in setup.constrain(setup.state).items()}
     idx = rng.permutation(N)[:B].astype(np.int32)
     key = np.asarray(jax.random.PRNGKey(11))
-    mask = jax.tree.map(lambda _: jnp.asarray(1.0), setup.uparams)
+    mask = setup.freeze_mask()
     # the loss the step differentiates, as the benchmarks compile it (before the
     # step donates the parameters)
     direct = svi_loss(GPNARX(), cfg, setup.n_total, TraceMeanField_ELBO())(
-        setup.uparams, jnp.asarray(key),
+        setup.unpack(setup.state), jnp.asarray(key),
         {"X": jnp.asarray(X[idx]), "Y": jnp.asarray(Y[idx])}, setup.transforms)
     _, _, loss = setup.step(
-        setup.uparams,
+        setup.state,
         setup.opt_state,
         key,
         setup.data,
