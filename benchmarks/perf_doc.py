@@ -50,19 +50,34 @@ def _anatomy_summary(rows: list[dict]) -> str:
     latent = [r for r in rows if r["label"].startswith("latent")] or rows
     loss = [r["loss"]["fusions"] for r in latent]
     grad = [r["loss + grad"]["fusions"] - r["loss"]["fusions"] for r in latent]
-    adam = [(r["step"]["fusions"] - r["loss + grad"]["fusions"]) / r["leaves"]
-            for r in rows]
-    return (
+    rest = [r["step"]["fusions"] - r["loss + grad"]["fusions"] for r in latent]
+    out = (
         f"XLA's compile time is close to proportional to the fused kernels: "
         f"{min(per):.0f}–{max(per):.0f} ms per fusion on this machine, so a 5 s "
         f"compile allows about {budget} of them. The latent rows' loss alone has "
         f"{min(loss)}–{max(loss)}, its gradient adds {min(grad)}–{max(grad)}, and "
         f"the rest of the step (minibatch gather, Adam, freeze mask) "
-        f"{min(adam):.1f}–{max(adam):.1f} per parameter array. In GP-NARX's step "
-        f"(checked by the fusions' op names) Adam is 4 per array — the two moment "
-        f"updates, the normalised step, the parameter update; compiled on its own it "
-        f"fuses into 3 — and the rest are the gather and gradient reductions fused "
-        f"differently once Adam consumes them."
+        f"{min(rest)}–{max(rest)}."
+    )
+    if not all("unpacked step" in r for r in rows):
+        return out
+    def span(values: list[float], fmt: str) -> str:
+        return f"{min(values):{fmt}}–{max(values):{fmt}}"
+
+    saved = [r["unpacked step"]["fusions"] - r["step"]["fusions"] for r in latent]
+    seconds = [r["unpacked step"]["compile_s"] - r["step"]["compile_s"] for r in latent]
+    per_array = [(r["unpacked step"]["fusions"] - r["loss + grad"]["fusions"])
+                 / r["leaves"] for r in latent]
+    arrays = [f"{r['leaves']}" for r in latent]
+    packed = [f"{r['step_arrays']}" for r in latent]
+    return out + (
+        f" Unpacked, the optimiser costs {span(per_array, '.1f')} fused kernels per "
+        f"parameter array; packing the arrays of at most 64 Ki elements into one "
+        f"vector (`rgp_zoo.infer.packing`; the latent rows' {'/'.join(arrays)} "
+        f"arrays become {'/'.join(packed)}) saves them {span(saved, 'd')} kernels "
+        f"and {span(seconds, '.1f')} s of compile, and the packed steps of all rows "
+        f"run in {span([r['packed_x'] for r in rows], '.2f')}x the unpacked ones' "
+        f"time."
     )
 
 
@@ -469,18 +484,25 @@ def render(report: dict) -> str:
 
     anatomy = report.get("compile_anatomy", {})
     if anatomy.get("rows"):
-        from perf_latent import anatomy_table  # noqa: PLC0415
+        from perf_latent import ANATOMY_ROUNDS, ANATOMY_STEPS, anatomy_table  # noqa: PLC0415
 
         lines += [
             "## Compile anatomy",
             "",
             "Where the compile time of a step goes: the same configurations, each "
             "program compiled ahead of time from the same inputs — the loss alone, "
-            "the loss and its gradient, and the whole step (gradient and Adam over "
-            "every parameter array). Only XLA's compile is timed (trace and lowering "
-            "are not). *fusions* are the fused kernels of the optimised program, "
-            "*loops* its while loops (scans, and on CPU every threefry random draw "
-            "is a loop). `python benchmarks/perf_latent.py --anatomy` prints it alone.",
+            "the loss and its gradient, the whole step as `fit_svi` runs it "
+            "(gradient and Adam over the packed parameters: the arrays of at most "
+            "64 Ki elements in one vector, the rest on their own; *parameter "
+            "arrays (packed)* counts both) and the same step with nothing packed "
+            "(`prepare_svi(..., max_packed_size=0)`: Adam over every array on its "
+            "own). Only XLA's compile is timed (trace and lowering are not). "
+            "*fusions* are the fused kernels of the optimised program, *loops* its "
+            "while loops (scans, and on CPU every threefry random draw is a loop); "
+            f"*ms/step packed / unpacked*: the two steps in {ANATOMY_ROUNDS} "
+            f"interleaved rounds of {ANATOMY_STEPS} steps, median of the per-round "
+            "ratios. "
+            "`python benchmarks/perf_latent.py --anatomy` prints it alone.",
             "",
             anatomy_table(anatomy["rows"]),
             "",

@@ -31,6 +31,7 @@ numbers land in ``benchmarks/results/perf_svi.json`` and ``docs/performance.md``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import time
 
@@ -164,8 +165,9 @@ def configurations() -> dict[str, tuple[str, object, int]]:
 ROUNDS, STEPS_PER_ROUND = 6, 20
 
 
-def prepared(label: str, train):  # noqa: ANN001, ANN201
-    """:func:`~rgp_zoo.infer.fit.prepare_svi` of configuration ``label`` on ``train``."""
+def prepared(label: str, train, **options):  # noqa: ANN001, ANN003, ANN201
+    """:func:`~rgp_zoo.infer.fit.prepare_svi` of configuration ``label`` on ``train``
+    (``options``: its keyword options, e.g. ``max_packed_size``)."""
     from rgp_zoo.infer.config import TrainConfig
     from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models import get_architecture
@@ -173,7 +175,7 @@ def prepared(label: str, train):  # noqa: ANN001, ANN201
     name, cfg, batch = configurations()[label]
     arch = get_architecture(name)
     return prepare_svi(arch, arch.training_data(train, cfg), cfg,
-                       TrainConfig(batch_size=batch), seed=0)
+                       TrainConfig(batch_size=batch), seed=0, **options)
 
 
 def _interleaved_ms(
@@ -261,20 +263,25 @@ def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
     return timed_compile(lowered)[1]
 
 
-ANATOMY_PARTS = ("loss", "loss + grad", "step")
+ANATOMY_PARTS = ("loss", "loss + grad", "step", "unpacked step")
+ANATOMY_ROUNDS, ANATOMY_STEPS = 6, 10
 
 
 def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
     """Where a step's compile time goes, per configuration (or those in ``only``).
 
-    Three programs are compiled ahead of time from the same inputs: the loss
-    (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, and
-    the whole step (gradient and Adam over the packed parameter state,
-    :mod:`rgp_zoo.infer.packing`). Only the XLA compile is timed (the trace and
-    lowering before it are not). Returns one dict per row: ``label``, ``leaves``
-    (parameter arrays), ``step_arrays`` (arrays of the packed state), and per program
-    ``compile_s``, ``fusions`` (fused kernels of the optimised program) and
-    ``loops`` (its while loops: scans, and on CPU every threefry random draw).
+    Four programs are compiled ahead of time from the same inputs: the loss
+    (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, the
+    whole step (gradient and Adam over the packed parameter state,
+    :mod:`rgp_zoo.infer.packing`) and the same step with nothing packed (Adam
+    over every parameter array on its own). Only the XLA compile is timed (the
+    trace and lowering before it are not). Then the two steps run in interleaved
+    rounds (:func:`_interleaved_ms`). Returns one dict per row: ``label``,
+    ``leaves`` (parameter arrays), ``step_arrays`` (arrays of the packed state),
+    ``packed_x`` (median over rounds of the packed step's ms over the unpacked
+    one's), and per program ``compile_s``, ``fusions`` (fused kernels of the
+    optimised program) and ``loops`` (its while loops: scans, and on CPU every
+    threefry random draw).
     """
     from numpyro.infer import TraceMeanField_ELBO
 
@@ -298,24 +305,35 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
                "step_arrays": len(setup.state)}
         row["loss"] = _xla_compile(loss, *loss_args)
         row["loss + grad"] = _xla_compile(jax.value_and_grad(loss), *loss_args)
-        row["step"] = _xla_compile(setup.step, setup.state, setup.opt_state, key,
-                                   setup.data, idx, 1e-3, setup.freeze_mask(),
-                                   setup.transforms)
+        runs = {"step": setup, "unpacked step": prepared(label, train, max_packed_size=0)}
+        for part, s in runs.items():
+            lowered = s.step.trace(s.state, s.opt_state, key, s.data, idx, 1e-3,
+                                   s.freeze_mask(), s.transforms).lower()
+            compiled, row[part] = timed_compile(lowered)
+            runs[part] = dataclasses.replace(s, step=compiled)
+        ms, _ = _interleaved_ms(runs, ANATOMY_ROUNDS, ANATOMY_STEPS)
+        row["packed_x"] = float(np.median(np.asarray(ms["step"])
+                                          / np.asarray(ms["unpacked step"])))
         out.append(row)
     return out
 
 
 def anatomy_table(rows: list[dict]) -> str:
     """Markdown table of :func:`compile_anatomy`'s rows."""
-    head = " | ".join(f"{p}: compile s / fusions / loops" for p in ANATOMY_PARTS)
+    parts = [p for p in ANATOMY_PARTS if all(p in r for r in rows)]
+    head = " | ".join(f"{p}: compile s / fusions / loops" for p in parts)
+    ratio = all("packed_x" in r for r in rows)
     lines = [f"| configuration | parameter arrays (packed) | {head} "
-             "| ms per fusion (step) |",
-             "|---|---|" + "---|" * len(ANATOMY_PARTS) + "---|"]
+             + ("| ms/step packed / unpacked " if ratio else "")
+             + "| ms per fusion (step) |",
+             "|---|---|" + "---|" * (len(parts) + ratio) + "---|"]
     for r in rows:
         cells = " | ".join(
             f"{r[p]['compile_s']:.1f} / {r[p]['fusions']} / {r[p]['loops']}"
-            for p in ANATOMY_PARTS
+            for p in parts
         )
+        if ratio:
+            cells += f" | {r['packed_x']:.2f}"
         per = 1000.0 * r["step"]["compile_s"] / max(r["step"]["fusions"], 1)
         arrays = f"{r['leaves']} ({r['step_arrays']})" if "step_arrays" in r else \
             str(r["leaves"])

@@ -28,7 +28,7 @@ from numpyro.optim import optax_to_numpyro
 
 from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.packing import ParamPacking
+from rgp_zoo.infer.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.models.base import FittedModel
 
 __all__ = [
@@ -250,7 +250,7 @@ def _build_step(
 
 def prepare_svi(
     arch: Any, data_np: dict[str, np.ndarray], config: Any, train_config: TrainConfig,
-    *, seed: int = 0,
+    *, seed: int = 0, max_packed_size: int = PACK_MAX_SIZE,
 ) -> SVISetup:
     """Initial state and the (cached) compiled step of SVI on ``data_np``.
 
@@ -260,6 +260,9 @@ def prepare_svi(
         config: the architecture's config.
         train_config: batch size, particles, clipping (the schedule is not used).
         seed: PRNG seed of the initialisation.
+        max_packed_size: parameter arrays of at most this many elements are
+            packed into the one vector the optimiser updates (0: none, every
+            array updated on its own; :mod:`rgp_zoo.infer.packing`).
     """
     n_total = int(next(iter(data_np.values())).shape[0])
     batch_size = train_config.batch_size
@@ -280,7 +283,7 @@ def prepare_svi(
     svi_state = svi.init(init_key, init_batch, init_params=init_params or None)
     uparams = svi.optim.get_params(svi_state.optim_state)
     transforms = svi.constrain_fn.args[0]
-    packing = ParamPacking.of(uparams)
+    packing = ParamPacking.of(uparams, max_packed_size)
     cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing)
     cached = _STEP_CACHE.get(cache_key) if cache_key is not None else None
     if cached is not None:

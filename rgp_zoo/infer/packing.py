@@ -66,8 +66,10 @@ class ParamPacking:
 
     @property
     def packed_dtype(self) -> str:
-        """dtype of the packed vector (float64 when nothing is packed)."""
-        return self.dtypes[self.packed[0]] if self.packed else "float64"
+        """dtype of the packed vector (when nothing is packed, the first leaf's)."""
+        if self.packed:
+            return self.dtypes[self.packed[0]]
+        return self.dtypes[0] if self.dtypes else jnp.zeros(()).dtype.name
 
     @property
     def packed_size(self) -> int:

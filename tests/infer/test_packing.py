@@ -99,7 +99,8 @@ def _reference_steps(setup, arch, cfg, train_config, keys, schedule, lr, freeze)
     return losses, up
 
 
-def test_packed_step_matches_unpacked_adam_and_freezes_exactly():
+@pytest.mark.parametrize("max_packed_size", [PACK_MAX_SIZE, 0])
+def test_packed_step_matches_unpacked_adam_and_freezes_exactly(max_packed_size):
     # P = 40 outputs, M = 60: q(u)'s factors (40 x 1830) stay a separate array
     rng = np.random.default_rng(0)
     N, P, M = 64, 40, 60
@@ -107,9 +108,11 @@ def test_packed_step_matches_unpacked_adam_and_freezes_exactly():
     Y = np.sin(X[:, :1]) + 0.1 * rng.normal(size=(N, P))
     cfg = Config(lag_y=1, gp=SparseGPConfig(num_inducing=M))
     arch, tc = GPNARX(), TrainConfig(batch_size=16)
-    setup = prepare_svi(arch, {"X": X, "Y": Y}, cfg, tc, seed=0)
+    setup = prepare_svi(arch, {"X": X, "Y": Y}, cfg, tc, seed=0,
+                        max_packed_size=max_packed_size)
     assert P * M * (M + 1) // 2 > PACK_MAX_SIZE
-    assert len(setup.state) == 2 and setup.packing.separate
+    # 6 arrays: 5 packed and the factors apart, or (0) an empty vector and all 6 apart
+    assert len(setup.state) == (2 if max_packed_size else 7)
     keys = np.asarray(jax.random.split(jax.random.PRNGKey(3), 4))
     schedule = batch_schedule(N, 16, 4, seed=1)
     freeze = ("noise", "q_scale_tril")  # one packed, one separate array
