@@ -317,10 +317,12 @@ def lag_windows(
         return jnp.zeros((B, T, 0), x.dtype)
     source = start + np.arange(T)[:, None] - np.arange(lags)[None, :]  # (T, lags)
     if not one_hot:
-        # in range by construction: "clip" skips the out-of-bounds masking pass
-        return jnp.take(x, source.reshape(-1), axis=1, mode="clip").reshape(
-            B, T, lags * D
-        )
+        # rows of the flattened (B·T_all, D) frames, in output order: the gather
+        # writes each window contiguously (no transpose after it); in range by
+        # construction, so "clip" skips the out-of-bounds masking pass
+        rows = np.arange(B)[:, None, None] * T_all + source[None]  # (B, T, lags)
+        return jnp.take(x.reshape(B * T_all, D), rows.reshape(-1), axis=0,
+                        mode="clip").reshape(B, T, lags * D)
     select = (source[..., None] == np.arange(T_all)).astype(x.dtype)
     return jnp.einsum("skt,btd->bskd", select, x).reshape(B, T, lags * D)
 
