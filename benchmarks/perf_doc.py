@@ -61,6 +61,7 @@ def _anatomy_summary(rows: list[dict]) -> str:
     )
     if not all("unpacked step" in r for r in rows):
         return out
+
     def span(values: list[float], fmt: str) -> str:
         return f"{min(values):{fmt}}–{max(values):{fmt}}"
 

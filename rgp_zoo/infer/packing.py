@@ -3,11 +3,12 @@
 Every parameter array costs the compiled step its own fused kernels: Adam's two
 moment updates, the normalised update, the freeze mask and the parameter update,
 about seven per array. XLA's CPU compile time is close to proportional to the
-fused kernels (8-9 ms each on the 2-core machines), and a latent RGP with a GRU
+fused kernels (8-12 ms each on the 2-core machines), and a latent RGP with a GRU
 recognition network has 35 arrays, most of them biases and small weight matrices.
-Packed, the optimiser sees one vector plus the few large arrays: the latent RGP's
-step compiles 599 instead of 775 fused kernels (about 2 s less), with the same
-step time (``docs/performance.md``, *Compile anatomy*). Large arrays stay separate
+Packed, the optimiser sees one vector plus the few large arrays: the latent RGP
+steps compile 120-180 fewer fused kernels (1-2.5 s less), and step within a few
+per cent of the unpacked time (``docs/performance.md``, *Compile anatomy*, which
+compares both: ``prepare_svi(..., max_packed_size=0)``). Large arrays stay separate
 because concatenating their gradients would copy megabytes per step for no
 compile-time gain (one array is a handful of kernels whatever its size).
 
