@@ -23,6 +23,11 @@ from perf_svi import (  # noqa: E402
     step_table,
 )
 
+from rgp_zoo.infer.packing import PACK_MAX_SIZE  # noqa: E402
+
+#: the packing limit as the page writes it ("64 Ki")
+_PACKED_LIMIT = f"{PACK_MAX_SIZE // 1024} Ki"
+
 
 def _updated_line(report: dict) -> str:
     ups = report.get("updated") or []
@@ -43,6 +48,11 @@ def _threads_line(t: dict) -> str:
     return ", ".join(f"`{k}={v}`" for k, v in t.items())
 
 
+def _span(values: list[float], fmt: str) -> str:
+    """``min–max`` of ``values``, each formatted with ``fmt``."""
+    return f"{min(values):{fmt}}–{max(values):{fmt}}"
+
+
 def _anatomy_summary(rows: list[dict]) -> str:
     """What the compile-anatomy table says about the 5 s compile target."""
     per = [1000.0 * r["step"]["compile_s"] / max(r["step"]["fusions"], 1) for r in rows]
@@ -61,10 +71,6 @@ def _anatomy_summary(rows: list[dict]) -> str:
     )
     if not all("unpacked step" in r for r in rows):
         return out
-
-    def span(values: list[float], fmt: str) -> str:
-        return f"{min(values):{fmt}}–{max(values):{fmt}}"
-
     saved = [r["unpacked step"]["fusions"] - r["step"]["fusions"] for r in latent]
     seconds = [r["unpacked step"]["compile_s"] - r["step"]["compile_s"] for r in latent]
     per_array = [(r["unpacked step"]["fusions"] - r["loss + grad"]["fusions"])
@@ -72,21 +78,18 @@ def _anatomy_summary(rows: list[dict]) -> str:
     arrays = [f"{r['leaves']}" for r in latent]
     packed = [f"{r['step_arrays']}" for r in latent]
     return out + (
-        f" Unpacked, the optimiser costs {span(per_array, '.1f')} fused kernels per "
-        f"parameter array; packing the arrays of at most 64 Ki elements into one "
-        f"vector (`rgp_zoo.infer.packing`; the latent rows' {'/'.join(arrays)} "
-        f"arrays become {'/'.join(packed)}) saves them {span(saved, 'd')} kernels "
-        f"and {span(seconds, '.1f')} s of compile, and the packed steps of all rows "
-        f"run in {span([r['packed_x'] for r in rows], '.2f')}x the unpacked ones' "
-        f"time."
+        f" Unpacked, the optimiser costs {_span(per_array, '.1f')} fused kernels per "
+        f"parameter array; packing the arrays of at most {_PACKED_LIMIT} elements "
+        f"into one vector (`rgp_zoo.infer.packing`; the latent rows' "
+        f"{'/'.join(arrays)} arrays become {'/'.join(packed)}) saves them "
+        f"{_span(saved, 'd')} kernels and {_span(seconds, '.1f')} s of compile, and "
+        f"the packed steps of all rows run in "
+        f"{_span([r['packed_x'] for r in rows], '.2f')}x the unpacked ones' time."
     )
 
 
 def _profiles_summary(rows: list[dict]) -> str:
     """What the compile-profile table says, in ranges over its configurations."""
-    def span(values: list[float]) -> str:
-        return f"{min(values):.2f}–{max(values):.2f}x"
-
     out = []
     for profile in rows[0]["profiles"]:
         if profile == "xla":
@@ -94,8 +97,8 @@ def _profiles_summary(rows: list[dict]) -> str:
         compile_x = [r["profiles"][profile]["compile_s"] / r["profiles"]["xla"]["compile_s"]
                      for r in rows]
         step_x = [r["profiles"][profile]["x_xla"] for r in rows]
-        out.append(f"`{profile}` compiles in {span(compile_x)} the time of XLA's "
-                   f"defaults and steps in {span(step_x)}")
+        out.append(f"`{profile}` compiles in {_span(compile_x, '.2f')}x the time of "
+                   f"XLA's defaults and steps in {_span(step_x, '.2f')}x")
     slow = max(r["profiles"]["fast-compile"]["compile_s"] for r in rows
                if "fast-compile" in r["profiles"])
     return ("; ".join(out) + f". The slowest step compiles in {slow:.1f} s under "
@@ -494,10 +497,10 @@ def render(report: dict) -> str:
             "program compiled ahead of time from the same inputs — the loss alone, "
             "the loss and its gradient, the whole step as `fit_svi` runs it "
             "(gradient and Adam over the packed parameters: the arrays of at most "
-            "64 Ki elements in one vector, the rest on their own; *parameter "
-            "arrays (packed)* counts both) and the same step with nothing packed "
-            "(`prepare_svi(..., max_packed_size=0)`: Adam over every array on its "
-            "own). Only XLA's compile is timed (trace and lowering are not). "
+            f"{_PACKED_LIMIT} elements in one vector, the rest on their own; "
+            "*parameter arrays (packed)* counts both) and the same step with nothing "
+            "packed (`prepare_svi(..., max_packed_size=0)`: Adam over every array on "
+            "its own). Only XLA's compile is timed (trace and lowering are not). "
             "*fusions* are the fused kernels of the optimised program, *loops* its "
             "while loops (scans, and on CPU every threefry random draw is a loop); "
             f"*ms/step packed / unpacked*: the two steps in {ANATOMY_ROUNDS} "

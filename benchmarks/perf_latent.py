@@ -256,6 +256,17 @@ def timed_compile(lowered, options: dict | None = None):  # noqa: ANN001, ANN201
                       "loops": hlo.count(" while(")}
 
 
+def lowered_step(setup):  # noqa: ANN001, ANN201
+    """``setup.step`` traced and lowered (not compiled) for its first minibatch, with
+    nothing frozen: what the AOT comparisons compile."""
+    from rgp_zoo.infer.fit import batch_schedule
+
+    idx = batch_schedule(setup.n_total, setup.batch_size, 1, 1)[0]
+    return setup.step.trace(setup.state, setup.opt_state, jax.random.PRNGKey(0),
+                            setup.data, idx, 1e-3, setup.freeze_mask(),
+                            setup.transforms).lower()
+
+
 def _xla_compile(fn, *args) -> dict[str, float]:  # noqa: ANN001
     """:func:`timed_compile`'s numbers for ``jit(fn)`` (traced and lowered first,
     not timed)."""
@@ -307,9 +318,7 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
         row["loss + grad"] = _xla_compile(jax.value_and_grad(loss), *loss_args)
         runs = {"step": setup, "unpacked step": prepared(label, train, max_packed_size=0)}
         for part, s in runs.items():
-            lowered = s.step.trace(s.state, s.opt_state, key, s.data, idx, 1e-3,
-                                   s.freeze_mask(), s.transforms).lower()
-            compiled, row[part] = timed_compile(lowered)
+            compiled, row[part] = timed_compile(lowered_step(s))
             runs[part] = dataclasses.replace(s, step=compiled)
         ms, _ = _interleaved_ms(runs, ANATOMY_ROUNDS, ANATOMY_STEPS)
         row["packed_x"] = float(np.median(np.asarray(ms["step"])

@@ -931,11 +931,12 @@ def work_compile_profiles(task: dict) -> dict:
         D_Y,
         _data,
         _interleaved_ms,
+        lowered_step,
         prepared,
         timed_compile,
     )
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import batch_schedule, prepare_svi
+    from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models import get_architecture
 
     X, Y = synthetic_windows(N_WINDOWS, MOCAP[0], P_OUT, np.float64)
@@ -947,9 +948,7 @@ def work_compile_profiles(task: dict) -> dict:
     setups.update({label: prepared(label, train) for label in PROFILE_ROWS})
     rows = []
     for label, s in setups.items():
-        lowered = s.step.trace(s.state, s.opt_state, jax.random.PRNGKey(1), s.data,
-                               batch_schedule(s.n_total, s.batch_size, 1, 1)[0], 1e-3,
-                               s.freeze_mask(), s.transforms).lower()
+        lowered = lowered_step(s)
         init = jax.tree.map(np.asarray, (s.state, s.opt_state))
         runs, res = {}, {}
         for profile, flags in COMPILE_PROFILES.items():
