@@ -571,15 +571,39 @@ def render(report: dict) -> str:
             f"6, 3, 2 and 1 dofs as in the CMU skeleton), lags {sz.get('lags')}, M = "
             f"{sz.get('m')}, mean-field q(u), analytic estimator, full batch of "
             f"{sz.get('windows')} windows, float64; load {sk.get('load', '?')}. "
-            "*looped* is the default (a Python loop of per-joint GP-NARX layers); "
-            "*stacked* evaluates the joints of equal output count as one stack of "
-            "layers, timed in the same process on the same data (speed-up = looped "
-            "ms over stacked ms; below 1 the stack is slower); the ELBOs at the "
-            "initial parameters agree to the relative difference shown.",
+            "*N stacks*: `SkeletonNARX` with `Config.stacks = N` (the joints "
+            "split into at most N stacks of similar widths by "
+            "`rgp_zoo.gp.stack.partition_layers`, each evaluated as one zero-padded, "
+            "masked stack of layers); *looped*: the layout the stacks replaced, a "
+            "Python loop of per-joint GP-NARX layers (`LoopedSkeleton` in "
+            "`benchmarks/perf_skeleton.py`). All steps are timed in one process on "
+            "the same data in interleaved rounds (speed-up: median over rounds of "
+            "looped ms over the row's ms). *compile s*: the first step less a "
+            "median step (trace and XLA compile); *XLA s* and *fusions*: the lowered "
+            "step compiled ahead of time; *prepare s*: the eager set-up before the "
+            "first step (NumPyro's `SVI.init` runs model and guide operation by "
+            "operation, compiling each: 368 small XLA programs, 11.5 of the 15.9 s "
+            "of V1 at 3 stacks under cProfile). The ELBOs at the same parameters "
+            "agree to the relative difference shown. One stack compiles fastest but "
+            "pads every joint to the widest (120 inputs, 6 outputs) and runs as a "
+            "few large batched products on one thread; a few stacks pad less and "
+            "run side by side on both cores. The default, 3, is the fewest stacks "
+            "whose steps are as fast as the loop's.",
             "",
             skeleton_table(sk["rows"]),
             "",
         ]
+        default = [r for r in sk["rows"] if "(default)" in r["label"]]
+        if default:
+            worst = max(r["compile_s"] for r in default)
+            lines += [
+                "Default layout: compile ≤ 5 s: slowest "
+                f"{worst:.1f} s (**{'met' if worst <= 5.0 else 'not met'}**); step "
+                + ", ".join(f"{r['label'].split()[0]} {r['speedup']:.2f}x"
+                            for r in default)
+                + " the loop's speed (above 1: faster).",
+                "",
+            ]
 
     pr = report.get("peer", {})
     lines += ["## Peer: GPJax", ""]

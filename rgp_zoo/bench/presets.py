@@ -191,14 +191,14 @@ class Preset:
 
     def resolved(self, architecture: Any, budget: Budget | None = None) -> dict:
         """JSON-ready resolved configuration: what :meth:`config_hash` hashes."""
-        from rgp_zoo.models.base import config_to_dict
+        from rgp_zoo.models.base import config_identity, config_to_dict
 
         train = budget.apply(self.train) if budget else self.train
         train_dict = config_to_dict(train)
         train_dict.pop("progress", None)
         return {
             "architecture": self.architecture,
-            "config": config_to_dict(self.build_config(architecture)),
+            "config": config_identity(self.build_config(architecture)),
             "train": train_dict,
             "protocol": dataclasses.asdict(self.protocol),
         }

@@ -154,14 +154,21 @@ class InducingPosterior(Distribution):
 
 
 class WhitenedInducingPrior(Independent):
-    """The whitened prior ``N(0, I)`` over ``v`` (``u = L_z v``); batch ``(P,)``."""
+    """The whitened prior ``N(0, I)`` over ``v`` (``u = L_z v``); batch ``(P,)``.
 
-    def __init__(self, num_outputs: int, num_inducing: int, dtype: jnp.dtype) -> None:
-        loc = jnp.zeros((num_outputs, num_inducing), dtype=dtype)
+    ``num_outputs`` may be a batch shape, e.g. ``(G, P)`` for a stack of G layers
+    (:mod:`rgp_zoo.gp.stack`).
+    """
+
+    def __init__(
+        self, num_outputs: int | tuple[int, ...], num_inducing: int, dtype: jnp.dtype
+    ) -> None:
+        batch = (num_outputs,) if isinstance(num_outputs, int) else tuple(num_outputs)
+        loc = jnp.zeros(batch + (num_inducing,), dtype=dtype)
         super().__init__(Normal(loc, jnp.ones_like(loc)), 1)
 
     def tree_flatten(self):  # noqa: ANN201, D102 - rebuilt from shapes only
-        return (), (self.batch_shape[0], self.event_shape[0], self.base_dist.loc.dtype)
+        return (), (self.batch_shape, self.event_shape[0], self.base_dist.loc.dtype)
 
     @classmethod
     def tree_unflatten(cls, aux, params):  # noqa: ANN001, ANN206, D102

@@ -10,14 +10,18 @@ from numpyro.distributions import constraints
 __all__ = ["gaussian_expected_log_lik", "noise_variance"]
 
 
-def noise_variance(name: str, size: int, init: float, min_noise: float) -> jax.Array:
-    """A positive noise-variance param ``(size,)`` plus the floor ``min_noise``.
+def noise_variance(
+    name: str, size: int | tuple[int, ...], init: float, min_noise: float
+) -> jax.Array:
+    """A positive noise-variance param ``(size,)`` (or of shape ``size``) plus the
+    floor ``min_noise``.
 
     The param site ``name`` holds σ² − floor (initialised to ``init``); every
     Gaussian likelihood of the zoo declares its noise through this.
     """
+    shape = (size,) if isinstance(size, int) else tuple(size)
     return numpyro.param(
-        name, jnp.full((size,), init), constraint=constraints.positive
+        name, jnp.full(shape, init), constraint=constraints.positive
     ) + min_noise
 
 

@@ -14,6 +14,7 @@ __all__ = [
     "CholeskyError",
     "add_jitter",
     "cholesky",
+    "inverse_cholesky",
     "quadratic_traces",
     "solve_lower",
     "solve_upper",
@@ -54,6 +55,60 @@ def cholesky(K: jax.Array, jitter: float = 1e-6, max_tries: int = 6) -> jax.Arra
         tried.append(tried[-1] * 10.0)
         L = jnp.linalg.cholesky(add_jitter(K, tried[-1]))
     return L
+
+
+def _tril_half_diag(X: jax.Array) -> jax.Array:
+    """Φ(X): the lower triangle of ``X (..., n, n)`` with its diagonal halved."""
+    return jnp.tril(X) - 0.5 * X * jnp.eye(X.shape[-1], dtype=X.dtype)
+
+
+def _inverse_factor_one(K: jax.Array) -> jax.Array:
+    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
+    return solve_triangular(jnp.linalg.cholesky(K), eye, lower=True)
+
+
+@jax.custom_vjp
+def _inverse_factor(K: jax.Array) -> jax.Array:
+    if K.ndim == 2:
+        return _inverse_factor_one(K)
+    # one LAPACK call per matrix: jaxlib's batched CPU Cholesky took 12 ms for 29
+    # matrices of 100 x 100 where 29 single calls take 1.5 ms
+    flat = K.reshape((-1,) + K.shape[-2:])
+    return jnp.stack([_inverse_factor_one(k) for k in flat]).reshape(K.shape)
+
+
+def _inverse_factor_fwd(K: jax.Array) -> tuple[jax.Array, jax.Array]:
+    Li = _inverse_factor(K)
+    return Li, Li
+
+
+def _inverse_factor_bwd(Li: jax.Array, C: jax.Array) -> tuple[jax.Array]:
+    # dL = L Φ(L⁻¹ dK L⁻ᵀ), so d(L⁻¹) = −Φ(L⁻¹ dK L⁻ᵀ) L⁻¹ and, Φ being
+    # self-adjoint, K̄ = −L⁻ᵀ Φ(C L⁻ᵀ) L⁻¹ (symmetrised, as K is)
+    LiT = jnp.swapaxes(Li, -1, -2)
+    Kbar = -LiT @ _tril_half_diag(C @ LiT) @ Li
+    return (0.5 * (Kbar + jnp.swapaxes(Kbar, -1, -2)),)
+
+
+_inverse_factor.defvjp(_inverse_factor_fwd, _inverse_factor_bwd)
+
+
+def inverse_cholesky(K: jax.Array, jitter: float = 1e-6) -> jax.Array:
+    """``L⁻¹ (..., n, n)`` for the jittered Cholesky factor ``L`` of ``K (..., n, n)``.
+
+    Forward: the factorisation and one triangular solve against the identity
+    per matrix (LAPACK, one call each). Backward: no LAPACK call, three
+    batched matrix products, ``K̄ = −L⁻ᵀ Φ(C L⁻ᵀ) L⁻¹`` for the cotangent ``C``
+    of ``L⁻¹`` (Φ keeps the lower triangle with the diagonal halved). The reverse
+    pass of a batched Cholesky and triangular solve is what hangs jaxlib 0.10 on
+    CPU (``benchmarks/repro_batched_cholesky_hang.py``); this one has none. Then
+    ``L⁻¹ K_zx`` is a batched matrix product. Jitter as in :func:`cholesky`
+    (traced: used once; concrete: escalated).
+    """
+    if isinstance(K, jax.core.Tracer):
+        return _inverse_factor(add_jitter(K, jitter))
+    eye = jnp.broadcast_to(jnp.eye(K.shape[-1], dtype=K.dtype), K.shape)
+    return solve_lower(cholesky(K, jitter), eye)
 
 
 def solve_lower(L: jax.Array, B: jax.Array) -> jax.Array:

@@ -8,6 +8,10 @@ the compiled step is cached across fits of the same architecture, config and dat
 shapes (seeds, tests, benchmark tasks). The step's parameter state is packed
 (:mod:`rgp_zoo.infer.packing`: the small arrays in one vector, which the optimiser
 updates as one) and, with the optimiser state, donated.
+
+Training data are arrays with one axis per minibatched unit (the architecture's
+``batch_axis``: axis 0 unless it says otherwise); entries without one (masks,
+layouts) are held whole by every minibatch.
 """
 
 from __future__ import annotations
@@ -42,6 +46,28 @@ __all__ = [
     "step_cache_info",
     "svi_loss",
 ]
+
+
+def n_units(data: dict[str, Any], axes: dict[str, int | None]) -> int:
+    """The minibatched units of training ``data`` (size of each entry's ``axes``).
+
+    Raises:
+        ValueError: no minibatched entry, or entries of different unit counts.
+    """
+    units = {k: int(v.shape[axes[k]]) for k, v in data.items() if axes[k] is not None}
+    if not units:
+        raise ValueError(f"training data {sorted(data)} has no minibatched entry")
+    if len(set(units.values())) > 1:
+        raise ValueError(f"training data entries have different unit counts: {units}")
+    return next(iter(units.values()))
+
+
+def minibatch(
+    data: dict[str, Any], idx: Any, axes: dict[str, int | None], **take: Any
+) -> dict[str, Any]:
+    """Units ``idx`` of every entry of ``data`` along its ``axes`` (``None``: whole)."""
+    return {k: v if axes[k] is None else jnp.take(v, idx, axis=axes[k], **take)
+            for k, v in data.items()}
 
 
 class DivergenceError(FloatingPointError):
@@ -126,7 +152,8 @@ class SVISetup:
         state: initial unconstrained parameters, packed (:attr:`packing`).
         packing: how the parameter tree maps to ``state``.
         opt_state: initial optimiser state.
-        data: the training arrays on the device (the step gathers ``data[idx]``).
+        data: the training arrays on the device (the step gathers the units
+            ``idx`` of each, along :attr:`batch_axes`).
         transforms: unconstrained → constrained transforms per site (a pytree, so
             transforms with data-dependent bounds are arguments, not constants).
         n_total: minibatched units in ``data``.
@@ -134,6 +161,7 @@ class SVISetup:
         batch_size: B (``n_total`` when full-batch).
         full_batch: whether every step sees all the data (``idx`` is empty).
         elbo: the NumPyro ELBO object of the step.
+        batch_axes: each data entry's minibatched axis (``None``: held whole).
     """
 
     step: Callable[..., tuple[Any, Any, jax.Array]]
@@ -147,6 +175,7 @@ class SVISetup:
     batch_size: int
     full_batch: bool
     elbo: TraceMeanField_ELBO
+    batch_axes: dict[str, int | None]
 
     def unpack(self, state: tuple[jax.Array, ...]) -> dict[str, Any]:
         """Unconstrained parameters by site name, from a packed ``state``."""
@@ -184,13 +213,14 @@ def clear_step_cache() -> None:
 
 
 def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
-               full_batch: bool, packing: ParamPacking) -> tuple | None:
+               full_batch: bool, packing: ParamPacking,
+               axes: dict[str, int | None]) -> tuple | None:
     """A hashable key of what the step closes over, or ``None`` (then no caching)."""
     try:
         key = (
             type(arch), tuple(sorted(vars(arch).items())), config, n_total, full_batch,
             int(train_config.num_particles), train_config.clip_norm,
-            bool(jax.config.jax_enable_x64), packing,
+            bool(jax.config.jax_enable_x64), packing, tuple(sorted(axes.items())),
         )
         hash(key)
     except TypeError:  # an unhashable config or architecture state
@@ -235,7 +265,7 @@ def svi_loss(
 
 def _build_step(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, full_batch: bool,
-    packing: ParamPacking,
+    packing: ParamPacking, axes: dict[str, int | None],
 ) -> tuple[Callable[..., Any], TraceMeanField_ELBO, optax.GradientTransformation]:
     """The jitted step over packed parameters, its ELBO and its optimiser (which
     initialises the state)."""
@@ -252,9 +282,7 @@ def _build_step(
     def step(state, opt_state, k, data, idx, lr, mask, tfs):  # noqa: ANN001, ANN202
         # host-drawn indices are in range: "clip" gathers without the masking pass
         # over the batch that the default out-of-bounds mode ("fill") adds
-        batch = data if full_batch else {
-            name: jnp.take(v, idx, axis=0, mode="clip") for name, v in data.items()
-        }
+        batch = data if full_batch else minibatch(data, idx, axes, mode="clip")
         loss, grads = jax.value_and_grad(packed_loss)(state, k, batch, tfs)
         grads = jax.tree.map(lambda g, m: g * m, grads, mask)
         updates, opt_state = tx.update(grads, opt_state, state)
@@ -272,7 +300,8 @@ def prepare_svi(
 
     Args:
         arch: the architecture.
-        data_np: ``arch.training_data(...)`` output (leading axis = minibatched unit).
+        data_np: ``arch.training_data(...)`` output (``arch.batch_axis`` of each
+            entry = the minibatched unit).
         config: the architecture's config.
         train_config: batch size, particles, clipping (the schedule is not used).
         seed: PRNG seed of the initialisation.
@@ -280,7 +309,8 @@ def prepare_svi(
             packed into the one vector the optimiser updates (0: none, every
             array updated on its own; :mod:`rgp_zoo.infer.packing`).
     """
-    n_total = int(next(iter(data_np.values())).shape[0])
+    axes = {k: arch.batch_axis(k) for k in data_np}
+    n_total = n_units(data_np, axes)
     batch_size = train_config.batch_size
     full_batch = batch_size is None or batch_size >= n_total
     b = n_total if full_batch else int(batch_size)
@@ -292,7 +322,7 @@ def prepare_svi(
     )
     key = jax.random.PRNGKey(seed)
     _, init_key = jax.random.split(key)
-    init_batch = data if full_batch else {k: v[:b] for k, v in data.items()}
+    init_batch = data if full_batch else minibatch(data, np.arange(b), axes)
     init_params = {
         k: jnp.asarray(v) for k, v in arch.init_params(data_np, config, seed).items()
     }
@@ -300,7 +330,8 @@ def prepare_svi(
     uparams = svi.optim.get_params(svi_state.optim_state)
     transforms = svi.constrain_fn.args[0]
     packing = ParamPacking.of(uparams, max_packed_size)
-    cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing)
+    cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing,
+                           axes)
     cached = _STEP_CACHE.get(cache_key) if cache_key is not None else None
     if cached is not None:
         _STEP_CACHE.move_to_end(cache_key)
@@ -308,7 +339,7 @@ def prepare_svi(
         step, elbo, tx = cached
     else:
         step, elbo, tx = _build_step(
-            arch, config, train_config, n_total, full_batch, packing
+            arch, config, train_config, n_total, full_batch, packing, axes
         )
         if cache_key is not None:
             _STEP_CACHE_STATS["misses"] += 1
@@ -319,7 +350,7 @@ def prepare_svi(
     return SVISetup(
         step=step, state=state, packing=packing, opt_state=tx.init(state), data=data,
         transforms=transforms, n_total=n_total, n_obs=int(arch.n_obs(data_np, config)),
-        batch_size=b, full_batch=full_batch, elbo=elbo,
+        batch_size=b, full_batch=full_batch, elbo=elbo, batch_axes=axes,
     )
 
 
@@ -443,9 +474,8 @@ def _diagnose(
         )
         if not np.isfinite(float(loss)):
             idx = jnp.asarray(schedule[i])
-            batch = setup.data if setup.full_batch else {
-                k: jnp.take(v, idx, axis=0) for k, v in setup.data.items()
-            }
+            batch = setup.data if setup.full_batch else minibatch(
+                setup.data, idx, setup.batch_axes)
             # the failed step's own draws: the same keys and particles
             terms = svi_loss(
                 arch, config, setup.n_total, TraceMeanField_ELBO(

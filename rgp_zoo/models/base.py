@@ -31,6 +31,8 @@ __all__ = [
     "IncompatibleDataError",
     "SVIArchitecture",
     "config_from_dict",
+    "EXECUTION_ONLY",
+    "config_identity",
     "config_to_dict",
 ]
 
@@ -43,9 +45,33 @@ class IncompatibleDataError(ValueError):
     """The data does not suit the architecture (e.g. controls needed, none given)."""
 
 
+#: dataclass field metadata of a config field that changes how a fit is computed
+#: but not what it computes (the same ELBO, up to floating-point rounding): such
+#: fields are left out of :func:`config_identity`
+EXECUTION_ONLY = "execution_only"
+
+
 def config_to_dict(config: Any) -> dict[str, Any]:
     """A JSON-ready dict of a (possibly nested) config dataclass."""
     return json.loads(json.dumps(dataclasses.asdict(config), default=list))
+
+
+def config_identity(config: Any) -> dict[str, Any]:
+    """:func:`config_to_dict` without the :data:`EXECUTION_ONLY` fields (at any
+    depth): what identifies the model and its fit, e.g. for result hashes."""
+    out = config_to_dict(config)
+
+    def drop(obj: Any, d: dict[str, Any]) -> None:
+        for f in dataclasses.fields(obj):
+            if f.metadata.get(EXECUTION_ONLY):
+                d.pop(f.name, None)
+            elif dataclasses.is_dataclass(getattr(obj, f.name)) and isinstance(
+                d.get(f.name), dict
+            ):
+                drop(getattr(obj, f.name), d[f.name])
+
+    drop(config, out)
+    return out
 
 
 def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
@@ -208,8 +234,14 @@ class SVIArchitecture(Architecture):
     """
 
     def training_data(self, train: SequenceBatch, config: Any) -> dict[str, np.ndarray]:
-        """Arrays the model consumes; leading axis = the minibatched unit."""
+        """Arrays the model consumes; axis :meth:`batch_axis` = the minibatched unit."""
         raise NotImplementedError
+
+    def batch_axis(self, name: str) -> int | None:
+        """The axis of training-data entry ``name`` that minibatches index (the
+        unit's axis: 0 by default), or ``None`` for an entry every minibatch holds
+        whole (a mask, a layout)."""
+        return 0
 
     def init_params(
         self, data: dict[str, np.ndarray], config: Any, seed: int

@@ -28,34 +28,37 @@ where ``u`` is the sequence's control — for mocap the root delta (eq. 4.2). V4
 V3 trained on walking and running together (a dataset choice, no new code).
 
 Given the data, the joints' GPs are a priori independent and see disjoint targets,
-so the ELBO is a sum of J GP-NARX ELBOs: each joint is
-:meth:`rgp_zoo.models.gp_narx.GPNARX.model` / ``guide`` composed under
-``numpyro.handlers.scope(prefix=f"joint/{bone}")`` in one NumPyro model, and joint
-SVI equals separate training (up to the shared optimiser's gradient clipping). All
-joints share one time index, so a minibatch is the same rows of every joint's
-arrays.
+so the ELBO is a sum of J GP-NARX ELBOs, and joint SVI equals separate training (up
+to the shared optimiser's gradient clipping). The J layers are evaluated as a few
+stacks (:mod:`rgp_zoo.gp.stack`; ``Config.stacks``, at most 3 by default): the
+joints are split into stacks of similar widths
+(:func:`rgp_zoo.gp.stack.partition_layers`), and within a stack every joint's
+windows are zero-padded to the stack's widest ``D_in`` and its targets to its
+largest ``P``, with the padding masked, so the ELBO is exactly the sum of the
+per-joint GP-NARX ELBOs (tests). All joints share one time index, so a minibatch
+is the same windows of every stack's ``X/<s> (J_s, N, D_s)`` and ``Y/<s> (J_s, N,
+P_s)``.
 
-Sites, per joint ``b`` (see :mod:`rgp_zoo.models.gp_narx`): ``joint/b/f/Z``,
-``joint/b/f/kernel/*``, ``joint/b/f/u`` (latent), ``joint/b/f/q_*`` (guide),
-``joint/b/noise`` (σ², ``(P_j,)``) and the observations ``joint/b/y`` (estimator
-``sampled_u``) or the factor ``joint/b/ell`` (``analytic``, the default here).
+Sites of stack s (J_s joints first; see :mod:`rgp_zoo.gp.stack`):
+``joints/<s>/f/Z`` ``(J_s, M, D_s)``, ``joints/<s>/f/kernel/*``,
+``joints/<s>/f/u`` (latent ``(J_s, P_s, M)``), ``joints/<s>/f/q_*`` (guide),
+``joints/<s>/noise`` (σ², ``(J_s, P_s)``) and the factor ``joints/<s>/ell`` (the
+expected log-likelihood: under q(f) for the ``analytic`` estimator, the default
+here, under ``p(f | u)`` for ``sampled_u``). :meth:`SkeletonNARX.joint_params`
+gives each joint's values under GP-NARX's names, by joint.
 
 Prediction is free simulation with a ``lax.scan`` over time. Inside one step the
 joints are updated in topological (depth-first) order, so a child's control
 window holds its parent's value *predicted at that step* — the cascade down the
 skeleton tree; the control ``u`` is the test sequence's (the true root delta).
 
-Cost per SVI step: :math:`\sum_j O(M B D^j_{in} + M^2 B + M^3 + P_j M B)` for J
-joints (29 for CMU); a rollout step costs :math:`O(S \sum_j M (D^j_{in} + P_j))`.
-The joints are a Python loop of GP-NARX layers. Evaluating the joints of equal
-output count as one stack (``benchmarks/stacked_layers.py``, with an inverse
-Cholesky factor so that no batched LAPACK call is needed: those can hang jaxlib
-0.10 on CPU) was measured and not adopted: at the thesis
-sizes (M = 100, L = 20, 328 windows, float64, 2-core machine) it took 94.8
-against the loop's 91.1 ms per step for V1 and 139.9 against 128.6 ms for V3
-(``python benchmarks/perf_svi.py --update skeleton``, ``docs/performance.md``).
-What did pay was dropping the ``(M, M)`` product of the mean-field variance term:
-the ``fo_v1`` step on cmu_walk went from 129 to 76 ms (median of 30).
+Cost per SVI step: :math:`O(J (M B D_{in} + M^2 B + M^3 + P M B))` for J joints
+(29 for CMU) at the padded widths; a rollout step costs
+:math:`O(S \sum_j M (D^j_{in} + P_j))`. The stack replaced a Python loop of
+per-joint GP-NARX layers, whose step XLA compiled once per distinct joint width:
+at the thesis sizes (M = 100, L = 20, 328 windows, float64, 2-core machine) that
+took 11.7-13.6 s to compile; ``benchmarks/perf_skeleton.py`` times both
+(``docs/performance.md``, *Skeleton GP-NARX*).
 
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,
@@ -84,11 +87,22 @@ import numpyro
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
+from rgp_zoo.gp.stack import (
+    StackLayout,
+    check_stackable,
+    partition_layers,
+    stack_layer_params,
+    stacked_sparse_gp_guide,
+    stacked_sparse_gp_model,
+    unstack_layer_params,
+)
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
 from rgp_zoo.models import gp_narx
 from rgp_zoo.models.base import (
+    EXECUTION_ONLY,
     ConfigError,
     FittedModel,
     IncompatibleDataError,
@@ -129,10 +143,9 @@ HIERARCHIES = ("cmu", "chain", "flat")
 Hierarchy = str | tuple[tuple[str, str], ...]
 
 #: The joints' layer by default: the thesis's M = 100 and (effectively) diagonal
-#: q(u), with the closed-form expected log-likelihood. The ``sampled_u`` estimator
-#: works too, but puts one reparameterised draw of u per joint into the SVI step:
-#: for the 29 CMU joints (M = 10) those 29 threefry/erf⁻¹ blocks doubled the
-#: compile time (8.9 → 17.8 s CPU) and made a step ~40× slower (4 → 177 ms).
+#: q(u), with the closed-form expected log-likelihood (``sampled_u`` works too:
+#: one draw of the stacked u per step). The stack needs a whitened q(u) and one
+#: kernel and Z per joint (:func:`rgp_zoo.gp.stack.check_stackable`).
 DEFAULT_GP = SparseGPConfig(
     num_inducing=100, q_family="mean_field", estimator="analytic"
 )
@@ -197,6 +210,11 @@ class Config:
             pairs (a joint's parent is its nearest ancestor present in the data).
         init_noise: initial noise variance σ² per channel (> 0, model units).
         min_noise: lower bound added to σ² (≥ 0).
+        stacks: the joints are evaluated as at most this many stacks of layers
+            of similar widths (:func:`rgp_zoo.gp.stack.partition_layers`; ≥ 1).
+            Fewer stacks compile faster, more pad less (``docs/performance.md``,
+            *Skeleton GP-NARX*); the ELBO is the same either way, so the field
+            is execution-only (not part of a result's config hash).
     """
 
     lag_y: int = 20
@@ -206,6 +224,7 @@ class Config:
     hierarchy: Hierarchy = "cmu"
     init_noise: float = 0.01
     min_noise: float = 1e-6
+    stacks: int = field(default=3, metadata={EXECUTION_ONLY: True})
 
     def __post_init__(self) -> None:
         if isinstance(self.gp, dict):
@@ -239,6 +258,9 @@ class Config:
         if not (np.isfinite(self.min_noise) and self.min_noise >= 0):
             raise ConfigError(f"min_noise must be >= 0, got {self.min_noise}")
         object.__setattr__(self, "hierarchy", _check_hierarchy(self.hierarchy))
+        check_stackable(self.gp, "gp_narx_skeleton")
+        if int(self.stacks) < 1:
+            raise ConfigError(f"stacks must be >= 1, got {self.stacks}")
 
     @property
     def uses_control(self) -> bool:
@@ -351,22 +373,31 @@ def joint_structure(y_names: SequenceABC[str], hierarchy: Hierarchy) -> JointStr
 # ----------------------------------------------------------------------------------
 _NARX = gp_narx.GPNARX()
 
+#: the stacks' site prefix: stack s declares its sites under ``joints/<s>/``
+PREFIX = "joints"
+#: training data of stack s: ``X/<s>``, ``Y/<s>`` (minibatched along axis 1) and,
+#: held whole, its padding masks and its joints' indices (topological order)
+_WINDOWED = ("X", "Y")
+#: the likelihood's stacked params beside the layer's (padded axis, for views)
+_NOISE = {"noise": "P"}
+
 
 @lru_cache(maxsize=64)
 def _joint_config(config: Config) -> gp_narx.Config:
-    """The per-joint GP-NARX config (its model/guide read only ``gp`` and noise)."""
+    """The per-joint GP-NARX config (initialisation, and the tests' reference)."""
     return gp_narx.Config(
         lag_y=config.lag_y, lag_u=config.lag_u, gp=config.gp,
         init_noise=config.init_noise, min_noise=config.min_noise,
     )
 
 
-def _joint_names(batch: Mapping[str, Any]) -> list[str]:
-    return [k[2:] for k in batch if k.startswith("X/")]
+def _n_stacks(data: Mapping[str, Any]) -> int:
+    return sum(1 for k in data if k.startswith("X/"))
 
 
-def _joint_batch(batch: Mapping[str, Any], joint: str) -> dict[str, Any]:
-    return {"X": batch[f"X/{joint}"], "Y": batch[f"Y/{joint}"]}
+def _stack_layout(data: Mapping[str, Any], s: int) -> StackLayout:
+    return StackLayout.from_masks(np.asarray(data[f"input_mask/{s}"]),
+                                  np.asarray(data[f"output_mask/{s}"]))
 
 
 class SkeletonNARX(SVIArchitecture):
@@ -398,6 +429,22 @@ class SkeletonNARX(SVIArchitecture):
         """The joints of ``y_names`` under ``config.hierarchy``."""
         return joint_structure(y_names, config.hierarchy)
 
+    def stacks(
+        self, st: JointStructure, config: Config, d_u: int
+    ) -> tuple[tuple[int, ...], ...]:
+        """The joints (indices into ``st``) of each stack the model evaluates."""
+        return partition_layers(self.layout(st, config, d_u), config.stacks)
+
+    def layout(self, st: JointStructure, config: Config, d_u: int) -> StackLayout:
+        """The joints' widths: ``D^j_in = L_y P_j + L_u (P_π(j) + D_u)`` as coupled."""
+        plan = _Plan.build(st, config, sum(map(len, st.channels)), d_u)
+        inputs = []
+        for j, ch in enumerate(st.channels):
+            control = (len(st.channels[plan.parents[j]]) if plan.parents[j] >= 0 else 0)
+            control += d_u if plan.takes_u[j] else 0
+            inputs.append(config.lag_y * len(ch) + plan.lag_u * control)
+        return StackLayout(tuple(inputs), tuple(len(ch) for ch in st.channels))
+
     def check_data(self, data: SequenceBatch, config: Config) -> None:
         """One channel layout across sequences, a known hierarchy, controls if used."""
         names = data[0].y_names
@@ -420,28 +467,58 @@ class SkeletonNARX(SVIArchitecture):
     def training_data(
         self, train: SequenceBatch, config: Config
     ) -> dict[str, np.ndarray]:
-        """Per-joint windows ``X/<joint> (N, D^j_in)``, targets ``Y/<joint> (N, P_j)``.
+        """The joints' windows, stack by stack (:meth:`stacks`).
 
-        Every joint's row n is the same (sequence, step), so minibatches take the
-        same rows of every array. Keys come in topological order.
+        Stack s of ``J_s`` joints: ``X/<s> (J_s, N, D_s)`` and ``Y/<s> (J_s, N,
+        P_s)``, its k-th joint's windows in ``X/<s>[k, :, :D^j_in]`` and targets in
+        ``Y/<s>[k, :, :P_j]``, zeros after; window n is the same (sequence, step)
+        for every joint, and minibatches index axis 1 (:meth:`batch_axis`). Held
+        whole: the padding masks ``input_mask/<s> (J_s, D_s)``, ``output_mask/<s>
+        (J_s, P_s)`` and ``members/<s> (J_s,)``, the joints' indices in the
+        topological order of :meth:`structure`.
         """
         self.check_data(train, config)
         st = self.structure(train[0].y_names, config)
-        out: dict[str, np.ndarray] = {}
-        for j, joint in enumerate(st.names):
-            xs, ys = [], []
+        d_u = train[0].D_u if config.uses_control else 0
+        layout = self.layout(st, config, d_u)
+        xs, ys = [], []
+        for j in range(st.n_joints):
+            x_parts, y_parts = [], []
             for seq in train:
                 ctrl = self._control(seq, st, j, config)
-                sub = Sequence(
-                    seq.y[:, list(st.channels[j])], ctrl, name=seq.name,
-                )
-                lag_u = 0 if ctrl is None else config.lag_u
-                x, y = narx_windows(sub, config.lag_y, lag_u)
-                xs.append(x)
-                ys.append(y)
-            out[f"X/{joint}"] = np.concatenate(xs, axis=0)
-            out[f"Y/{joint}"] = np.concatenate(ys, axis=0)
+                sub = Sequence(seq.y[:, list(st.channels[j])], ctrl, name=seq.name)
+                x, y = narx_windows(sub, config.lag_y, 0 if ctrl is None else config.lag_u)
+                x_parts.append(x)
+                y_parts.append(y)
+            xs.append(np.concatenate(x_parts, axis=0))
+            ys.append(np.concatenate(y_parts, axis=0))
+        out: dict[str, np.ndarray] = {}
+        for s, members in enumerate(partition_layers(layout, config.stacks)):
+            sub = layout.subset(members)
+            out[f"X/{s}"] = sub.pad_inputs([xs[j] for j in members])
+            out[f"Y/{s}"] = sub.pad_outputs([ys[j] for j in members])
+            out[f"input_mask/{s}"] = sub.input_mask
+            out[f"output_mask/{s}"] = sub.output_mask
+            out[f"members/{s}"] = np.asarray(members)
         return out
+
+    def batch_axis(self, name: str) -> int | None:
+        """Windows are axis 1 of ``X/<s>`` and ``Y/<s>``; the rest is held whole."""
+        return 1 if name.split("/", 1)[0] in _WINDOWED else None
+
+    @staticmethod
+    def joint_windows(
+        data: Mapping[str, np.ndarray], j: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint j's own windows ``(N, D^j_in)`` and targets ``(N, P_j)`` in ``data``
+        (j: its index in the topological order)."""
+        for s in range(_n_stacks(data)):
+            members = list(np.asarray(data[f"members/{s}"]))
+            if j in members:
+                k, layout = members.index(j), _stack_layout(data, s)
+                return (np.asarray(data[f"X/{s}"])[k, :, : layout.input_dims[k]],
+                        np.asarray(data[f"Y/{s}"])[k, :, : layout.output_dims[k]])
+        raise IndexError(f"no joint {j} in the training data")
 
     @staticmethod
     def _control(
@@ -458,32 +535,108 @@ class SkeletonNARX(SVIArchitecture):
 
     def n_obs(self, data: dict[str, np.ndarray], config: Config) -> int:
         """N × D_y scalar targets."""
-        return int(sum(v.size for k, v in data.items() if k.startswith("Y/")))
+        return int(sum(data[f"Y/{s}"].shape[1] * np.sum(data[f"output_mask/{s}"])
+                       for s in range(_n_stacks(data))))
 
     def init_params(
         self, data: dict[str, np.ndarray], config: Config, seed: int
     ) -> dict[str, np.ndarray]:
         """Each joint's GP-NARX initialisation (Z from its windows, lengthscales)."""
         jc = _joint_config(config)
-        init: dict[str, np.ndarray] = {}
-        for joint in _joint_names(data):
-            sub = _NARX.init_params(_joint_batch(data, joint), jc, seed)
-            init.update({f"joint/{joint}/{k}": v for k, v in sub.items()})
-        return init
+        out: dict[str, np.ndarray] = {}
+        for s in range(_n_stacks(data)):
+            layers = []
+            for j in np.asarray(data[f"members/{s}"]):
+                X, Y = self.joint_windows(data, int(j))
+                init = _NARX.init_params({"X": X, "Y": Y}, jc, seed)
+                layers.append({k.removeprefix("f/"): v for k, v in init.items()})
+            out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f",
+                                          _stack_layout(data, s)))
+        return out
 
     def model(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
-        """Sum of per-joint GP-NARX models, one ``scope("joint/<joint>")`` each."""
-        jc = _joint_config(config)
-        for joint in _joint_names(batch):
-            with numpyro.handlers.scope(prefix=f"joint/{joint}"):
-                _NARX.model(_joint_batch(batch, joint), config=jc, n_total=n_total)
+        """The J joints' GP-NARX models as stacks of layers (module docstring)."""
+        for s in range(_n_stacks(batch)):
+            out_mask = batch[f"output_mask/{s}"]
+            with numpyro.handlers.scope(prefix=f"{PREFIX}/{s}"):
+                with numpyro.handlers.scope(prefix="f"):
+                    f_mean, f_var_sum = stacked_sparse_gp_model(
+                        batch[f"X/{s}"], batch[f"input_mask/{s}"], out_mask,
+                        config=config.gp,
+                    )  # (J_s, P_s, B), (J_s, P_s)
+                noise = noise_variance("noise", out_mask.shape, config.init_noise,
+                                       config.min_noise)
+                noise = jnp.where(out_mask, noise, 1.0)
+                Y = jnp.swapaxes(batch[f"Y/{s}"], 1, 2)  # (J_s, P_s, B)
+                # Σ E log N(y|f,σ²) = Σ log N(y|μ,σ²) − Σ_p Σ_t v_tp / 2σ_p², padding out
+                ell = gaussian_expected_log_lik(Y, f_mean, 0.0, noise[..., None])
+                total = (jnp.sum(jnp.where(out_mask[..., None], ell, 0.0))
+                         - 0.5 * jnp.sum(jnp.where(out_mask, f_var_sum / noise, 0.0)))
+                with numpyro.handlers.scale(scale=n_total / Y.shape[-1]):
+                    numpyro.factor("ell", total)
 
     def guide(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
-        """Per-joint q(u) (and q of the hyperparameters when variational)."""
-        jc = _joint_config(config)
-        for joint in _joint_names(batch):
-            with numpyro.handlers.scope(prefix=f"joint/{joint}"):
-                _NARX.guide(_joint_batch(batch, joint), config=jc, n_total=n_total)
+        """The stacks' q(u) (and q of the hyperparameters when variational)."""
+        for s in range(_n_stacks(batch)):
+            with numpyro.handlers.scope(prefix=f"{PREFIX}/{s}/f"):
+                stacked_sparse_gp_guide(batch[f"input_mask/{s}"],
+                                        batch[f"output_mask/{s}"], config=config.gp)
+
+    def joint_params(
+        self, params: Mapping[str, np.ndarray], st: JointStructure, config: Config,
+        d_u: int,
+    ) -> dict[str, dict[str, np.ndarray]]:
+        """Each joint's parameters under GP-NARX's site names (``f/Z (M, D^j_in)``,
+        ``f/kernel/*``, ``f/q_*``, ``noise (P_j,)``), by joint name.
+
+        Args:
+            params: a fit's constrained params: the stack's ``joints/...`` sites, or
+                the per-joint ``joint/<bone>/...`` sites of fits made before the
+                joints were stacked.
+            st: the joints (:meth:`structure`).
+            config: the fit's config.
+            d_u: the control's width (0 without control).
+        """
+        if f"{PREFIX}/0/noise" not in params:  # per-joint sites (earlier fits)
+            missing = [b for b in st.names if f"joint/{b}/noise" not in params]
+            if missing:
+                raise IncompatibleDataError(
+                    f"the fitted model has no parameters for joint(s) {missing}"
+                )
+            return {b: {k.removeprefix(f"joint/{b}/"): np.asarray(v)
+                        for k, v in params.items() if k.startswith(f"joint/{b}/")}
+                    for b in st.names}
+        layout = self.layout(st, config, d_u)
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for s, members in enumerate(self.stacks(st, config, d_u)):
+            noise = params.get(f"{PREFIX}/{s}/noise")
+            if noise is None or np.shape(noise)[0] != len(members):
+                raise IncompatibleDataError(
+                    f"the fitted model's joint stacks do not match the joints of the "
+                    f"data (stack {s}: {len(members)} joints expected, params "
+                    f"{None if noise is None else np.shape(noise)})"
+                )
+            views = unstack_layer_params(params, f"{PREFIX}/{s}/f",
+                                         layout.subset(members), extra=_NOISE)
+            for j, view in zip(members, views, strict=True):
+                out[st.names[j]] = {("noise" if k == "noise" else f"f/{k}"): v
+                                    for k, v in view.items()}
+        return {b: out[b] for b in st.names}
+
+    def stack_joint_params(
+        self, joints: Mapping[str, Mapping[str, np.ndarray]], st: JointStructure,
+        config: Config, d_u: int,
+    ) -> dict[str, np.ndarray]:
+        """The inverse of :meth:`joint_params`: per-joint GP-NARX params (by joint
+        name, GP-NARX's site names) as the stack's ``joints/...`` params."""
+        layout = self.layout(st, config, d_u)
+        out: dict[str, np.ndarray] = {}
+        for s, members in enumerate(self.stacks(st, config, d_u)):
+            layers = [{k.removeprefix("f/"): np.asarray(v)
+                       for k, v in joints[st.names[j]].items()} for j in members]
+            out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f",
+                                          layout.subset(members), extra=_NOISE))
+        return out
 
     def fit(
         self,
@@ -534,20 +687,14 @@ class SkeletonNARX(SVIArchitecture):
             )
         lag_u = config.lag_u if config.uses_control else 0
         u_win = control_windows(sequence, lag_u, seed_length, h)
-        missing = [b for b in st.names if f"joint/{b}/noise" not in fitted.params]
-        if missing:
-            raise IncompatibleDataError(
-                f"the fitted model has no parameters for joint(s) {missing} of "
-                f"sequence {sequence.name!r}"
-            )
+        joints = self.joint_params(fitted.params, st, config,
+                                   sequence.D_u if lag_u else 0)
         posts = tuple(
-            layer_posterior(fitted.params, f"joint/{b}/f", len(ch), config.gp)
+            layer_posterior(joints[b], "f", len(ch), config.gp)
             for b, ch in zip(st.names, st.channels, strict=True)
         )
-        noises = tuple(
-            jnp.asarray(fitted.params[f"joint/{b}/noise"]) + config.min_noise
-            for b in st.names
-        )
+        noises = tuple(jnp.asarray(joints[b]["noise"]) + config.min_noise
+                       for b in st.names)
         k_alpha, k_roll = jax.random.split(jax.random.PRNGKey(seed))
         alphas = tuple(
             p.sample_alpha(jax.random.fold_in(k_alpha, j), num_paths)

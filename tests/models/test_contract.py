@@ -14,6 +14,7 @@ from numpyro import handlers
 
 from rgp_zoo.data import SequenceBatch, toy
 from rgp_zoo.infer.config import Stage, TrainConfig
+from rgp_zoo.infer.fit import minibatch, n_units
 from rgp_zoo.models import (
     IncompatibleDataError,
     SVIArchitecture,
@@ -41,7 +42,9 @@ def test_model_and_guide_traces(name):
         pytest.skip(f"{name} is not trained by SVI")
     train, _ = _data(arch)
     cfg = arch.tiny_config(train)
-    data = {k: v[:16] for k, v in arch.training_data(train, cfg).items()}
+    full = arch.training_data(train, cfg)  # ≤ 16 units along each entry's batch axis
+    axes = {k: arch.batch_axis(k) for k in full}
+    data = minibatch(full, np.arange(min(16, n_units(full, axes))), axes)
     kw = {"config": cfg, "n_total": 16}
     guide_tr = handlers.trace(handlers.seed(arch.guide, 0)).get_trace(data, **kw)
     model_tr = handlers.trace(

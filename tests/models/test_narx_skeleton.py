@@ -203,22 +203,24 @@ def test_single_joint_reduces_to_gp_narx(coupling, estimator):
     ncfg = NARX.Config(lag_y=2, lag_u=lag_u, gp=gp)
     data = ARCH.training_data(train, cfg)
     ndata = NARX.training_data(train, ncfg)
-    np.testing.assert_array_equal(data["X/arm"], ndata["X"])
-    np.testing.assert_array_equal(data["Y/arm"], ndata["Y"])
+    X, Y = ARCH.joint_windows(data, 0)
+    np.testing.assert_array_equal(X, ndata["X"])
+    np.testing.assert_array_equal(Y, ndata["Y"])
     fitted = NARX.fit(train, ncfg, SHORT, seed=0)  # non-trivial params
     params = {k: np.asarray(v) for k, v in fitted.params.items()}
-    mine = {f"joint/arm/{k}": v for k, v in params.items()}
+    st = ARCH.structure(train[0].y_names, cfg)
+    mine = ARCH.stack_joint_params({"arm": params}, st, cfg, train[0].D_u)
     n = ndata["Y"].shape[0]
     elbo = TraceMeanField_ELBO()
     key = jax.random.PRNGKey(3)
     ref = elbo.loss(key, params, NARX.model, NARX.guide, ndata, config=ncfg, n_total=n)
     got = elbo.loss(key, mine, ARCH.model, ARCH.guide, data, config=cfg, n_total=n)
     np.testing.assert_allclose(float(got), float(ref), rtol=1e-12)
-    # and init_params is GP-NARX's, renamed
+    # and init_params is GP-NARX's, stacked
     init, ninit = ARCH.init_params(data, cfg, 4), NARX.init_params(ndata, ncfg, 4)
-    assert set(init) == {f"joint/arm/{k}" for k in ninit}
+    assert set(init) == {f"joints/0/{k}" for k in ninit}
     for k, v in ninit.items():
-        np.testing.assert_array_equal(init[f"joint/arm/{k}"], v)
+        np.testing.assert_array_equal(init[f"joints/0/{k}"], v[None])
 
 
 def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
@@ -226,20 +228,20 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
     cfg = _cfg("parent_and_root")
     fitted = ARCH.fit(train, cfg, SHORT, seed=0)
     data = ARCH.training_data(train, cfg)
-    n = data["Y/x1"].shape[0]
+    n = ARCH.joint_windows(data, 0)[0].shape[0]
     elbo = TraceMeanField_ELBO()
     key = jax.random.PRNGKey(0)
     total = elbo.loss(
         key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg, n_total=n
     )
     ncfg = NARX.Config(lag_y=2, lag_u=3, gp=cfg.gp)
+    st = ARCH.structure(train[0].y_names, cfg)
+    joints = ARCH.joint_params(fitted.params, st, cfg, train[0].D_u)
     parts = 0.0
-    for joint in ("x1", "x2"):
-        pre = f"joint/{joint}/"
-        params = {
-            k[len(pre) :]: v for k, v in fitted.params.items() if k.startswith(pre)
-        }
-        batch = {"X": data[f"X/{joint}"], "Y": data[f"Y/{joint}"]}
+    for j, joint in enumerate(("x1", "x2")):
+        params = joints[joint]
+        X, Y = ARCH.joint_windows(data, j)
+        batch = {"X": X, "Y": Y}
         parts += float(
             elbo.loss(
                 key, params, NARX.model, NARX.guide, batch, config=ncfg, n_total=n
@@ -248,10 +250,14 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
     np.testing.assert_allclose(float(total), parts, rtol=1e-12)  # analytic: exact
 
 
+@pytest.mark.parametrize("stacks", [1, 3])
 @pytest.mark.parametrize("estimator", ["analytic", "sampled_u"])
-def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(estimator):
-    """Joints of 2, 1 and 2 dofs: the skeleton ELBO is the per-joint GP-NARX sum,
-    and model and guide declare their sites in one order (no mean-field warning)."""
+def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(
+    estimator, stacks
+):
+    """Joints of 2, 1 and 2 dofs, in one padded stack or in two (b alone): the
+    skeleton ELBO is the per-joint GP-NARX sum, and model and guide declare their
+    sites in one order (no mean-field warning)."""
     import warnings
 
     rng = np.random.default_rng(0)
@@ -262,27 +268,32 @@ def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(estima
         for i in range(2)
     ])
     gp = SparseGPConfig(num_inducing=5, q_family="mean_field", estimator=estimator)
-    cfg = Config(lag_y=2, lag_u=0, coupling="independent", hierarchy="chain", gp=gp)
+    cfg = Config(lag_y=2, lag_u=0, coupling="independent", hierarchy="chain", gp=gp,
+                 stacks=stacks)
+    st = ARCH.structure(names, cfg)
+    assert ARCH.stacks(st, cfg, 0) == (((0, 1, 2),) if stacks == 1
+                                       else ((0, 2), (1,)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         fitted = ARCH.fit(train, cfg, SHORT, seed=0)
     data = ARCH.training_data(train, cfg)
-    n = data["Y/a"].shape[0]
+    n = ARCH.joint_windows(data, 0)[0].shape[0]
     key = jax.random.PRNGKey(0)
     elbo = TraceMeanField_ELBO()
     total = elbo.loss(key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg,
                       n_total=n)
     ncfg = NARX.Config(lag_y=2, lag_u=0, gp=gp)
+    joints = ARCH.joint_params(fitted.params, ARCH.structure(names, cfg), cfg, 0)
     parts = 0.0
-    for joint in ("a", "b", "c"):
-        pre = f"joint/{joint}/"
-        params = {k[len(pre):]: v for k, v in fitted.params.items() if k.startswith(pre)}
-        batch = {"X": data[f"X/{joint}"], "Y": data[f"Y/{joint}"]}
+    for j, joint in enumerate(("a", "b", "c")):
+        params = joints[joint]
+        X, Y = ARCH.joint_windows(data, j)
+        batch = {"X": X, "Y": Y}
         parts += float(elbo.loss(key, params, NARX.model, NARX.guide, batch,
                                  config=ncfg, n_total=n))
     if estimator == "analytic":
         np.testing.assert_allclose(float(total), parts, rtol=1e-12)
-    else:  # one u draw per joint: the keys differ from separate models'
+    else:  # one u draw for the stack: the keys differ from separate models'
         assert np.isfinite(float(total))
 
 
@@ -297,11 +308,22 @@ def fitted_v1_v2(toy_data):
     }
 
 
-def _perturbed(fitted, joint: str):
-    params = dict(fitted.params)
-    key = f"joint/{joint}/f/q_loc"
-    params[key] = params[key] + 1.0
+def _joint_views(fitted, d_u: int = 1):
+    """The fit's per-joint GP-NARX params (toy_data: one control)."""
+    st = ARCH.structure(tuple(fitted.extras["y_names"]), fitted.config)
+    d_u = d_u if fitted.config.uses_control else 0
+    return st, d_u, ARCH.joint_params(fitted.params, st, fitted.config, d_u)
+
+
+def _with_joints(fitted, joints, st, d_u):
+    params = ARCH.stack_joint_params(joints, st, fitted.config, d_u)
     return dataclasses.replace(fitted, params=params)
+
+
+def _perturbed(fitted, joint: str):
+    st, d_u, joints = _joint_views(fitted)
+    joints[joint]["f/q_loc"] = joints[joint]["f/q_loc"] + 1.0
+    return _with_joints(fitted, joints, st, d_u)
 
 
 @pytest.mark.parametrize("coupling", ["independent", "parent"])
@@ -341,29 +363,30 @@ def test_rollout_windows_match_the_training_windows(toy_data):
     )
     fitted = ARCH.fit(train, cfg, SHORT, seed=0)
     seq, s = test[0], 10
-    params = {k: np.array(v) for k, v in fitted.params.items()}
+    st, d_u, joints = _joint_views(fitted)
     for joint in ("x1", "x2"):
-        params[f"joint/{joint}/f/q_scale"][:] = 1e-12
-        params[f"joint/{joint}/noise"][:] = 1e-30
+        joints[joint]["f/q_scale"][:] = 1e-12
+        joints[joint]["noise"][:] = 1e-30
 
-    def window(y, joint):
+    def window(y, j):
         cut = Sequence(y[: s + 1], seq.u[: s + 1], name="cut", y_names=seq.y_names)
-        return ARCH.training_data(SequenceBatch([cut]), cfg)[f"X/{joint}"][-1:]
+        data = ARCH.training_data(SequenceBatch([cut]), cfg)
+        return ARCH.joint_windows(data, j)[0][-1:]
 
     def mean(joint, X):
-        post = layer_posterior(params, f"joint/{joint}/f", 1, cfg.gp)
+        post = layer_posterior(joints[joint], "f", 1, cfg.gp)
         alpha = post.sample_alpha(jax.random.PRNGKey(0), 1)
         return float(post.f_given_u(X, alpha)[0][0, 0])
 
-    x_root = window(seq.y, "x1")
-    params["joint/x1/f/Z"][0] = x_root[0]  # var of f at x_root ~ 0
+    x_root = window(seq.y, 0)
+    joints["x1"]["f/Z"][0] = x_root[0]  # var of f at x_root ~ 0
     y = np.array(seq.y)
     y[s, 0] = mean("x1", x_root)
-    x_child = window(y, "x2")  # [x2 lags | (x1, u) at s, s-1, s-2]
-    params["joint/x2/f/Z"][0] = x_child[0]
+    x_child = window(y, 1)  # [x2 lags | (x1, u) at s, s-1, s-2]
+    joints["x2"]["f/Z"][0] = x_child[0]
     expected = [y[s, 0], mean("x2", x_child)]
     pred = ARCH.predict(
-        dataclasses.replace(fitted, params=params),
+        _with_joints(fitted, joints, st, d_u),
         seq,
         seed_length=s,
         horizon=1,
@@ -391,6 +414,24 @@ def test_prediction_shapes_seed_and_checkpoint(tmp_path, fitted_v1_v2, toy_data)
     np.testing.assert_array_equal(again.samples, pred.samples)
 
 
+def test_fits_with_per_joint_sites_predict_as_before(fitted_v1_v2, toy_data):
+    """A fit saved before the joints were stacked (sites ``joint/<bone>/...``)
+    predicts what the same values stacked predict."""
+    seq = toy_data[1][0]
+    fitted = fitted_v1_v2["parent"]
+    _, _, joints = _joint_views(fitted)
+    old = {f"joint/{b}/{k}": v for b, view in joints.items() for k, v in view.items()}
+    assert "joint/x2/f/Z" in old and "joint/x1/noise" in old
+    kw = {"seed_length": 10, "num_paths": 3, "seed": 1}
+    np.testing.assert_array_equal(
+        ARCH.predict(dataclasses.replace(fitted, params=old), seq, **kw).samples,
+        fitted.predict(seq, **kw).samples,
+    )
+    del old["joint/x2/noise"]
+    with pytest.raises(IncompatibleDataError, match="x2"):
+        ARCH.predict(dataclasses.replace(fitted, params=old), seq, **kw)
+
+
 def test_prediction_refuses_other_channels(fitted_v1_v2, toy_data):
     seq = toy_data[1][0]
     renamed = Sequence(seq.y, seq.u, name="renamed", y_names=("x2", "x1"))
@@ -416,9 +457,47 @@ def test_cmu_walk_smoke(shared_data):
         train, cfg, TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
     )
     assert np.all(np.isfinite(fitted.elbo_trace))
-    assert len({k.split("/")[1] for k in fitted.params}) == 29
+    st = ARCH.structure(train[0].y_names, cfg)
+    assert len(ARCH.joint_params(fitted.params, st, cfg, train[0].D_u)) == 29
+    stacks = ARCH.stacks(st, cfg, train[0].D_u)
+    assert sum(map(len, stacks)) == 29 and len(stacks) == cfg.stacks
+    for s, members in enumerate(stacks):
+        assert fitted.params[f"joints/{s}/f/Z"].shape[:2] == (len(members), 5)
     test = normalise_batch(
         ds.test, fit_normalisers(ds.test, "per_sequence", normalise_u=False)
     )
     pred = fitted.predict(test[0], seed_length=20, horizon=5, num_paths=2, seed=0)
     assert pred.samples.shape == (2, 25, 62) and np.all(np.isfinite(pred.samples))
+
+
+def test_minibatches_take_the_same_windows_of_every_stack(toy_data):
+    """Minibatches index the windows (axis 1) of every stack's X and Y; the masks
+    and members come whole, and a minibatched fit trains."""
+    from rgp_zoo.infer.fit import minibatch, prepare_svi
+
+    train, _ = toy_data
+    cfg = _cfg("parent_and_root")
+    data = ARCH.training_data(train, cfg)
+    tc = TrainConfig(stages=(Stage(steps=4, learning_rate=0.01),), batch_size=8)
+    setup = prepare_svi(ARCH, data, cfg, tc)
+    assert setup.n_total == ARCH.joint_windows(data, 0)[0].shape[0] and setup.batch_size == 8
+    idx = np.array([5, 0, 17, 3])
+    batch = minibatch(setup.data, idx, setup.batch_axes)
+    for k, v in data.items():
+        want = v[:, idx] if k.split("/")[0] in ("X", "Y") else v
+        np.testing.assert_array_equal(batch[k], want, err_msg=k)
+    assert np.all(np.isfinite(ARCH.fit(train, cfg, tc, seed=0).elbo_trace))
+
+
+def test_stacks_is_execution_only():
+    """The stack count changes how the ELBO is computed, not what: it is kept in
+    the config's dict (checkpoints) but left out of its identity (result hashes)."""
+    from rgp_zoo.models.base import config_identity
+
+    one, three = Config(stacks=1), Config(stacks=3)
+    assert config_to_dict(one) != config_to_dict(three)
+    assert config_identity(one) == config_identity(three)
+    assert "stacks" not in config_identity(one) and "gp" in config_identity(one)
+    assert config_from_dict(Config, config_to_dict(one)) == one
+    with pytest.raises(ConfigError, match="stacks must be >= 1"):
+        Config(stacks=0)
