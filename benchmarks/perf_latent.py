@@ -9,8 +9,8 @@ sequences of the right shapes (timings do not depend on the values).
 Each configuration is fitted once through :func:`rgp_zoo.infer.fit.fit_svi` with
 the compiled-step cache cleared; the first step's wall time is the compile time
 (``FittedModel.compile_seconds``); ``init s`` is the rest of the fit before the
-first step (data windows, the eager first trace of model and guide, parameter
-initialisation). The per-step times come afterwards, from the cached compiled
+first step (data windows, parameter initialisation, NumPyro's ``SVI.init`` as
+one jitted program). The per-step times come afterwards, from the cached compiled
 steps timed in interleaved rounds of 20 steps per row (6 rounds): the shared
 machines drift over minutes, so only rows timed side by side are comparable.
 

@@ -207,7 +207,8 @@ def step_cache_info() -> dict[str, int]:
 
 
 def clear_step_cache() -> None:
-    """Forget every cached step (the next fit compiles again)."""
+    """Forget every cached step and initialisation (the next fit compiles again)."""
+    _INIT_CACHE.clear()
     _STEP_CACHE.clear()
     _STEP_CACHE_STATS.update(hits=0, misses=0)
 
@@ -292,6 +293,55 @@ def _build_step(
     return jax.jit(step, donate_argnums=(0, 1)), elbo, tx
 
 
+#: jitted SVI initialisations by what they close over (see :func:`_initial_state`)
+_INIT_CACHE: OrderedDict[tuple, tuple[SVI, Callable[..., Any]]] = OrderedDict()
+
+
+def _initial_state(
+    arch: Any, config: Any, train_config: TrainConfig, n_total: int, key: jax.Array,
+    batch: dict[str, jax.Array], init_params: dict[str, jax.Array] | None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """NumPyro's initial unconstrained params and the param sites' transforms.
+
+    ``SVI.init`` runs model and guide once, eagerly: every operation is compiled on
+    its own (the skeleton GP-NARX at thesis sizes: 368 small XLA programs, 11.5 of
+    its 15.9 s set-up). Here the initialisation is one jitted program, cached like
+    the step; when a transform holds a traced value (a constraint whose bounds the
+    model computes), it is run eagerly instead.
+    """
+    try:
+        svi_key = (type(arch), tuple(sorted(vars(arch).items())), config, n_total,
+                   int(train_config.num_particles), bool(jax.config.jax_enable_x64))
+        hash(svi_key)
+    except TypeError:  # an unhashable config or architecture state
+        svi_key = None
+    cached = _INIT_CACHE.get(svi_key) if svi_key is not None else None
+    if cached is None:
+        svi = SVI(
+            arch.model, arch.guide, optax_to_numpyro(optax.identity()),
+            TraceMeanField_ELBO(num_particles=train_config.num_particles),
+            config=config, n_total=n_total,
+        )
+
+        def init(k, batch, init_params):  # noqa: ANN001, ANN202
+            state = svi.init(k, batch, init_params=init_params)
+            return svi.optim.get_params(state.optim_state)
+
+        cached = (svi, jax.jit(init))
+    svi, init = cached
+    uparams = init(key, batch, init_params)
+    transforms = svi.constrain_fn.args[0]
+    if any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(transforms)):
+        state = svi.init(key, batch, init_params=init_params)
+        return svi.optim.get_params(state.optim_state), svi.constrain_fn.args[0]
+    if svi_key is not None:
+        _INIT_CACHE[svi_key] = cached
+        _INIT_CACHE.move_to_end(svi_key)
+        while len(_INIT_CACHE) > _STEP_CACHE_SIZE:
+            _INIT_CACHE.popitem(last=False)
+    return uparams, transforms
+
+
 def prepare_svi(
     arch: Any, data_np: dict[str, np.ndarray], config: Any, train_config: TrainConfig,
     *, seed: int = 0, max_packed_size: int = PACK_MAX_SIZE,
@@ -315,20 +365,14 @@ def prepare_svi(
     full_batch = batch_size is None or batch_size >= n_total
     b = n_total if full_batch else int(batch_size)
     data = {k: jnp.asarray(v) for k, v in data_np.items()}
-    svi = SVI(
-        arch.model, arch.guide, optax_to_numpyro(optax.identity()),
-        TraceMeanField_ELBO(num_particles=train_config.num_particles),
-        config=config, n_total=n_total,
-    )
     key = jax.random.PRNGKey(seed)
     _, init_key = jax.random.split(key)
     init_batch = data if full_batch else minibatch(data, np.arange(b), axes)
     init_params = {
         k: jnp.asarray(v) for k, v in arch.init_params(data_np, config, seed).items()
     }
-    svi_state = svi.init(init_key, init_batch, init_params=init_params or None)
-    uparams = svi.optim.get_params(svi_state.optim_state)
-    transforms = svi.constrain_fn.args[0]
+    uparams, transforms = _initial_state(arch, config, train_config, n_total, init_key,
+                                         init_batch, init_params or None)
     packing = ParamPacking.of(uparams, max_packed_size)
     cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing,
                            axes)
