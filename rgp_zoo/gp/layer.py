@@ -380,8 +380,12 @@ class GPLayerPosterior:
         """Draw ``u_s ~ q(u)`` and return ``α_s = K_zz⁻¹ u_s`` ``(S, P, M)``.
 
         Then ``E[f(x) | u_s] = K_xz α_s`` costs ``O(M)`` per output and input.
-        Whitened: ``u = L_z v`` so ``α = L_z⁻ᵀ v``.
+        Whitened: ``u = L_z v`` so ``α = L_z⁻ᵀ v``. One jitted program (compiled
+        once per shape, not once per operation).
         """
+        return _sample_alpha(self, key, num_paths)
+
+    def _sample_alpha(self, key: jax.Array, num_paths: int) -> jax.Array:
         v = self.q.sample(key, (num_paths,))  # (S, P, M)
         Lz = self.Lz  # (Pk, M, M)
         if self.whiten:
@@ -419,6 +423,22 @@ class GPLayerPosterior:
         return mean, jnp.maximum(var, 0.0)
 
 
+_sample_alpha = jax.jit(GPLayerPosterior._sample_alpha, static_argnums=2)
+
+
+@partial(jax.jit, static_argnames=("config", "d_out"))
+def _posterior_factors(
+    Z: jax.Array, variance: jax.Array, lengthscale: jax.Array, *,
+    config: SparseGPConfig, d_out: int,
+) -> tuple[jax.Array, jax.Array]:
+    """``L_z`` and ``K_zz⁻¹`` ``(Pk, M, M)`` as one program (jitter used once)."""
+    X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
+    Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
+    eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
+    Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
+    return Lz, jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
+
+
 def _param(params: dict[str, np.ndarray], prefix: str, name: str) -> jax.Array:
     key = f"{prefix}/{name}" if prefix else name
     return jnp.asarray(params[key])
@@ -442,11 +462,18 @@ def layer_posterior(
         variance = jnp.exp(_param(params, prefix, "kernel/variance_loc"))
         lengthscale = jnp.exp(_param(params, prefix, "kernel/lengthscale_loc"))
     Z = _param(params, prefix, "Z")
-    X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
-    Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
-    eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
-    Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
-    Kzz_inv = jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
+    # jitted: eagerly, every operation would be compiled on its own (the 29
+    # joints of the skeleton GP-NARX: 7.9 s, now 3.9 s); on concrete values the
+    # jitter is escalated eagerly where the one-jitter factor failed
+    Lz, Kzz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
+                                     d_out=d_out)
+    traced = isinstance(Kzz_inv, jax.core.Tracer)  # inside a model: jitter once
+    if not traced and not bool(jnp.all(jnp.isfinite(Kzz_inv))):
+        X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
+        Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
+        eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
+        Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
+        Kzz_inv = jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
     loc = _param(params, prefix, "q_loc")
     if config.q_family == "full":
         q = InducingPosterior(loc, _param(params, prefix, "q_scale_tril"), None,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -291,3 +293,32 @@ def test_input_blocks_equal_the_concatenated_inputs(name):
 
     assert "f64[30,12]" not in hlo(True)
     assert "f64[30,12]" in hlo(False)
+
+
+def test_layer_posterior_matches_the_eager_factors_and_escalates_jitter():
+    """The jitted prediction cache equals the factors computed op by op, and a
+    kernel matrix the one-jitter factor fails on goes through cholesky's
+    escalating jitter (as the eager code did)."""
+    from rgp_zoo.gp.layer import layer_posterior
+
+    rng = np.random.default_rng(7)
+    cfg = SparseGPConfig(num_inducing=5, q_family="mean_field", jitter=1e-6)
+    params = {"f/Z": rng.normal(size=(5, 3)), "f/kernel/variance": np.array(1.3),
+              "f/kernel/lengthscale": np.array([0.7, 1.1, 2.0]),
+              "f/q_loc": rng.normal(size=(2, 5)), "f/q_scale": np.full((2, 5), 0.2)}
+    post = layer_posterior(params, "f", 2, cfg)
+    K = get_kernel("rbf")(params["f/Z"], params["f/Z"], 1.3, params["f/kernel/lengthscale"])
+    L = cholesky(jnp.asarray(K), 1e-6)
+    np.testing.assert_allclose(post.Lz[0], L, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(post.Kzz_inv[0], np.linalg.inv(L @ L.T), rtol=1e-9)
+    # five identical inducing points: singular K, which 1e-16 relative jitter
+    # cannot factor; the eager fallback escalates it
+    from rgp_zoo.gp.linalg import add_jitter
+
+    singular = jnp.full((5, 5), 1.3)
+    assert not np.all(np.isfinite(jnp.linalg.cholesky(add_jitter(singular, 1e-16))))
+    bad = dict(params, **{"f/Z": np.zeros((5, 3))})
+    post = layer_posterior(bad, "f", 2, dataclasses.replace(cfg, jitter=1e-16))
+    assert np.all(np.isfinite(post.Kzz_inv))
+    ref = cholesky(singular, 1e-16)  # escalated
+    np.testing.assert_allclose(post.Lz[0], ref, rtol=1e-12)
