@@ -426,17 +426,22 @@ class GPLayerPosterior:
 _sample_alpha = jax.jit(GPLayerPosterior._sample_alpha, static_argnums=2)
 
 
-@partial(jax.jit, static_argnames=("config", "d_out"))
 def _posterior_factors(
     Z: jax.Array, variance: jax.Array, lengthscale: jax.Array, *,
     config: SparseGPConfig, d_out: int,
 ) -> tuple[jax.Array, jax.Array]:
-    """``L_z`` and ``K_zz⁻¹`` ``(Pk, M, M)`` as one program (jitter used once)."""
+    """``L_z`` and ``K_zz⁻¹`` ``(Pk, M, M)`` (concrete inputs: escalating jitter)."""
     X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
     Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
     eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
     Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
     return Lz, jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
+
+
+#: :func:`_posterior_factors` as one program (the jitter used once)
+_posterior_factors_jit = jax.jit(
+    _posterior_factors, static_argnames=("config", "d_out")
+)
 
 
 def _param(params: dict[str, np.ndarray], prefix: str, name: str) -> jax.Array:
@@ -465,15 +470,12 @@ def layer_posterior(
     # jitted: eagerly, every operation would be compiled on its own (the 29
     # joints of the skeleton GP-NARX: 7.9 s, now 3.9 s); on concrete values the
     # jitter is escalated eagerly where the one-jitter factor failed
-    Lz, Kzz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
-                                     d_out=d_out)
+    Lz, Kzz_inv = _posterior_factors_jit(Z, variance, lengthscale, config=config,
+                                         d_out=d_out)
     traced = isinstance(Kzz_inv, jax.core.Tracer)  # inside a model: jitter once
     if not traced and not bool(jnp.all(jnp.isfinite(Kzz_inv))):
-        X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
-        Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
-        eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
-        Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
-        Kzz_inv = jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
+        Lz, Kzz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
+                                         d_out=d_out)
     loc = _param(params, prefix, "q_loc")
     if config.q_family == "full":
         q = InducingPosterior(loc, _param(params, prefix, "q_scale_tril"), None,
