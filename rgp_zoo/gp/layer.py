@@ -178,12 +178,21 @@ def default_lengthscale(X: np.ndarray) -> np.ndarray:
     return np.sqrt(X.shape[1]) * std
 
 
+def _kernel_batch(d_out: int, config: SparseGPConfig) -> tuple[int, ...]:
+    """The kernels' leading shape: ``()`` shared, ``(P,)`` one per output."""
+    return () if config.share_kernel else (d_out,)
+
+
+def _lengthscale0(config: SparseGPConfig) -> float:
+    return 1.0 if config.init_lengthscale is None else config.init_lengthscale
+
+
 def _kernel_hyperparameters_model(
-    d_in: int, d_out: int, config: SparseGPConfig
+    d_in: int, batch: tuple[int, ...], config: SparseGPConfig
 ) -> tuple[jax.Array, jax.Array]:
-    """Declare (point) or sample (variational) the kernel hyperparameters."""
-    batch = () if config.share_kernel else (d_out,)
-    ls0 = 1.0 if config.init_lengthscale is None else config.init_lengthscale
+    """Declare (point) or sample (variational) the kernel hyperparameters:
+    ``variance batch`` and ``lengthscale batch + (d_in,)``."""
+    ls0 = _lengthscale0(config)
     if config.hyperparameters == "point":
         variance = numpyro.param(
             "kernel/variance", jnp.full(batch, config.init_variance),
@@ -207,54 +216,79 @@ def _kernel_hyperparameters_model(
     return variance, lengthscale
 
 
-def _kernel_hyperparameters_guide(d_in: int, d_out: int, config: SparseGPConfig) -> None:
+def _kernel_hyperparameters_guide(
+    d_in: int, batch: tuple[int, ...], config: SparseGPConfig,
+    input_mask: jax.Array | None = None,
+) -> None:
+    """LogNormal q over the hyperparameters (variational only); lengthscales where
+    ``input_mask (batch + (d_in,))`` is False are held at the prior (KL 0)."""
     if config.hyperparameters == "point":
         return
-    batch = () if config.share_kernel else (d_out,)
-    ls0 = 1.0 if config.init_lengthscale is None else config.init_lengthscale
-    for name, shape, init in (
-        ("kernel/variance", batch, config.init_variance),
-        ("kernel/lengthscale", batch + (d_in,), ls0),
+    for name, shape, init, mask in (
+        ("kernel/variance", batch, config.init_variance, None),
+        ("kernel/lengthscale", batch + (d_in,), _lengthscale0(config), input_mask),
     ):
         loc = numpyro.param(f"{name}_loc", jnp.full(shape, np.log(init)))
         scale = numpyro.param(
             f"{name}_scale", jnp.full(shape, 0.05), constraint=constraints.positive
         )
+        if mask is not None:  # the prior LogNormal(log init, 1)
+            loc, scale = jnp.where(mask, loc, np.log(init)), jnp.where(mask, scale, 1.0)
         numpyro.sample(name, dist.LogNormal(loc, scale).to_event(len(shape)))
 
 
-def _inducing_inputs(d_in: int, d_out: int, config: SparseGPConfig) -> jax.Array:
-    shape = (config.num_inducing, d_in)
-    if not config.share_inducing:
-        shape = (d_out,) + shape
+def _inducing_inputs(d_in: int, batch: tuple[int, ...], config: SparseGPConfig) -> jax.Array:
+    """Declare ``Z batch + (M, d_in)``."""
+    shape = batch + (config.num_inducing, d_in)
     return numpyro.param(
         "Z", lambda key: jax.random.normal(key, shape), constraint=constraints.real
     )
 
 
-def q_u(d_out: int, config: SparseGPConfig) -> InducingPosterior:
-    """Declare q(u)'s params (``q_loc`` and the family's scale) and return q(u)."""
-    M = config.num_inducing
-    loc = numpyro.param("q_loc", jnp.zeros((d_out, M)))
-    s0 = config.init_q_scale
+def q_u(
+    d_out: int | tuple[int, ...], config: SparseGPConfig, *,
+    rows: jax.Array | None = None,
+) -> InducingPosterior:
+    """Declare q(u)'s params (``q_loc`` and the family's scale) and return q(u).
+
+    Args:
+        d_out: P, or the batch shape of q (``(G, P)`` for a layer stack).
+        config: the layer's configuration.
+        rows: optional bool mask of that batch shape; rows where it is False are
+            held at the whitened prior ``N(0, I)`` (their KL is exactly 0).
+    """
+    batch = (d_out,) if isinstance(d_out, int) else tuple(d_out)
+    M, s0 = config.num_inducing, config.init_q_scale
+    keep = None if rows is None else rows[..., None]  # (batch, 1)
+    keep2 = None if rows is None else rows[..., None, None]  # (batch, 1, 1)
+
+    def held(value: jax.Array, prior: float | jax.Array,
+             mask: jax.Array | None) -> jax.Array:
+        return value if mask is None else jnp.where(mask, value, prior)
+
+    loc = held(numpyro.param("q_loc", jnp.zeros(batch + (M,))), 0.0, keep)
     if config.q_family == "full":
+        eye = jnp.eye(M)
         tril = numpyro.param(
-            "q_scale_tril", jnp.broadcast_to(s0 * jnp.eye(M), (d_out, M, M)),
+            "q_scale_tril", jnp.broadcast_to(s0 * eye, batch + (M, M)),
             constraint=constraints.softplus_lower_cholesky,
         )
+        tril = held(tril, eye, keep2)
         return InducingPosterior(loc, tril, None, factor_is_tril=True)
     if config.q_family == "mean_field":
         scale = numpyro.param(
-            "q_scale", jnp.full((d_out, M), s0), constraint=constraints.softplus_positive
+            "q_scale", jnp.full(batch + (M,), s0), constraint=constraints.softplus_positive
         )
-        return InducingPosterior(loc, None, scale**2)
+        return InducingPosterior(loc, None, held(scale, 1.0, keep) ** 2)
     factor = numpyro.param(
-        "q_cov_factor", lambda key: 1e-3 * jax.random.normal(key, (d_out, M, config.q_rank))
+        "q_cov_factor",
+        lambda key: 1e-3 * jax.random.normal(key, batch + (M, config.q_rank)),
     )
     diag = numpyro.param(
-        "q_cov_diag", jnp.full((d_out, M), s0**2), constraint=constraints.softplus_positive
+        "q_cov_diag", jnp.full(batch + (M,), s0**2),
+        constraint=constraints.softplus_positive,
     )
-    return InducingPosterior(loc, factor, diag)
+    return InducingPosterior(loc, held(factor, 0.0, keep2), held(diag, 1.0, keep))
 
 
 _SCHEDULER_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
@@ -324,8 +358,9 @@ def sparse_gp_model(
         (``sampled_u``).
     """
     d_in = X.shape[-1]
-    variance, lengthscale = _kernel_hyperparameters_model(d_in, d_out, config)
-    Z = _inducing_inputs(d_in, d_out, config)
+    variance, lengthscale = _kernel_hyperparameters_model(
+        d_in, _kernel_batch(d_out, config), config)
+    Z = _inducing_inputs(d_in, () if config.share_inducing else (d_out,), config)
     Lz, Kzx, kxx = _kernel_blocks(X, Z, variance, lengthscale, config, d_out)
     u = numpyro.sample("u", inducing_prior(d_out, Lz, config.whiten))
     if config.estimator == "analytic":
@@ -343,7 +378,7 @@ def sparse_gp_guide(*, d_in: int, d_out: int, config: SparseGPConfig) -> jax.Arr
     Returns:
         The sampled ``u (P, M)``.
     """
-    _kernel_hyperparameters_guide(d_in, d_out, config)
+    _kernel_hyperparameters_guide(d_in, _kernel_batch(d_out, config), config)
     return numpyro.sample("u", q_u(d_out, config))
 
 

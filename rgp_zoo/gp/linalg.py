@@ -62,19 +62,14 @@ def _tril_half_diag(X: jax.Array) -> jax.Array:
     return jnp.tril(X) - 0.5 * X * jnp.eye(X.shape[-1], dtype=X.dtype)
 
 
-def _inverse_factor_one(K: jax.Array) -> jax.Array:
-    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
-    return solve_triangular(jnp.linalg.cholesky(K), eye, lower=True)
-
-
 @jax.custom_vjp
 def _inverse_factor(K: jax.Array) -> jax.Array:
-    if K.ndim == 2:
-        return _inverse_factor_one(K)
     # one LAPACK call per matrix: jaxlib's batched CPU Cholesky took 12 ms for 29
     # matrices of 100 x 100 where 29 single calls take 1.5 ms
+    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
     flat = K.reshape((-1,) + K.shape[-2:])
-    return jnp.stack([_inverse_factor_one(k) for k in flat]).reshape(K.shape)
+    return jnp.stack([solve_triangular(jnp.linalg.cholesky(k), eye, lower=True)
+                      for k in flat]).reshape(K.shape)
 
 
 def _inverse_factor_fwd(K: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -53,13 +53,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import numpyro
-import numpyro.distributions as dist
-from numpyro.distributions import constraints
 
 from rgp_zoo.gp.conditional import summed_moments
-from rgp_zoo.gp.inducing import InducingPosterior, WhitenedInducingPrior
+from rgp_zoo.gp.inducing import WhitenedInducingPrior
 from rgp_zoo.gp.kernels import get_kernel
-from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.gp.layer import (
+    SparseGPConfig,
+    _config_error,
+    _inducing_inputs,
+    _kernel_hyperparameters_guide,
+    _kernel_hyperparameters_model,
+    q_u,
+)
 from rgp_zoo.gp.linalg import inverse_cholesky
 
 __all__ = [
@@ -71,12 +76,6 @@ __all__ = [
     "stacked_sparse_gp_model",
     "unstack_layer_params",
 ]
-
-
-def _config_error(msg: str) -> Exception:
-    from rgp_zoo.models.base import ConfigError  # lazily: gp/ imports no models/
-
-    return ConfigError(msg)
 
 
 def check_stackable(config: SparseGPConfig, what: str = "a layer stack") -> None:
@@ -225,74 +224,6 @@ def partition_layers(layout: StackLayout, n_stacks: int) -> tuple[tuple[int, ...
 # --------------------------------------------------------------------------------
 # the sites
 # --------------------------------------------------------------------------------
-def _lengthscale0(config: SparseGPConfig) -> float:
-    return 1.0 if config.init_lengthscale is None else config.init_lengthscale
-
-
-def _hyperparameters_model(
-    input_mask: jax.Array, config: SparseGPConfig
-) -> tuple[jax.Array, jax.Array]:
-    """``variance (G,)`` and ``lengthscale (G, D)``, padding held at 1."""
-    G, D = input_mask.shape
-    ls0 = _lengthscale0(config)
-    if config.hyperparameters == "point":
-        variance = numpyro.param("kernel/variance", jnp.full((G,), config.init_variance),
-                                 constraint=constraints.positive)
-        lengthscale = numpyro.param("kernel/lengthscale", jnp.full((G, D), ls0),
-                                    constraint=constraints.positive)
-    else:
-        variance = numpyro.sample("kernel/variance", dist.LogNormal(
-            jnp.full((G,), np.log(config.init_variance)), 1.0).to_event(1))
-        lengthscale = numpyro.sample("kernel/lengthscale", dist.LogNormal(
-            jnp.full((G, D), np.log(ls0)), 1.0).to_event(2))
-    return variance, jnp.where(input_mask, lengthscale, 1.0)
-
-
-def _hyperparameters_guide(input_mask: jax.Array, config: SparseGPConfig) -> None:
-    """LogNormal q over the hyperparameters; padded lengthscales' q is the prior."""
-    if config.hyperparameters == "point":
-        return
-    G, D = input_mask.shape
-    for name, shape, init, mask in (
-        ("kernel/variance", (G,), config.init_variance, None),
-        ("kernel/lengthscale", (G, D), _lengthscale0(config), input_mask),
-    ):
-        loc = numpyro.param(f"{name}_loc", jnp.full(shape, np.log(init)))
-        scale = numpyro.param(f"{name}_scale", jnp.full(shape, 0.05),
-                              constraint=constraints.positive)
-        if mask is not None:  # the prior LogNormal(log init, 1): KL exactly 0
-            loc, scale = jnp.where(mask, loc, np.log(init)), jnp.where(mask, scale, 1.0)
-        numpyro.sample(name, dist.LogNormal(loc, scale).to_event(len(shape)))
-
-
-def _stacked_q(output_mask: jax.Array, config: SparseGPConfig) -> InducingPosterior:
-    """Declare q(u)'s params ``(G, P, ...)``; padded rows held at ``N(0, I)``."""
-    G, P = output_mask.shape
-    M, s0 = config.num_inducing, config.init_q_scale
-    rows = output_mask[..., None]  # (G, P, 1)
-    loc = jnp.where(rows, numpyro.param("q_loc", jnp.zeros((G, P, M))), 0.0)
-    if config.q_family == "full":
-        eye = jnp.eye(M)
-        tril = numpyro.param(
-            "q_scale_tril", jnp.broadcast_to(s0 * eye, (G, P, M, M)),
-            constraint=constraints.softplus_lower_cholesky,
-        )
-        return InducingPosterior(loc, jnp.where(rows[..., None], tril, eye), None,
-                                 factor_is_tril=True)
-    if config.q_family == "mean_field":
-        scale = numpyro.param("q_scale", jnp.full((G, P, M), s0),
-                              constraint=constraints.softplus_positive)
-        return InducingPosterior(loc, None, jnp.where(rows, scale, 1.0) ** 2)
-    factor = numpyro.param(
-        "q_cov_factor",
-        lambda key: 1e-3 * jax.random.normal(key, (G, P, M, config.q_rank)),
-    )
-    diag = numpyro.param("q_cov_diag", jnp.full((G, P, M), s0**2),
-                         constraint=constraints.softplus_positive)
-    return InducingPosterior(loc, jnp.where(rows[..., None], factor, 0.0),
-                             jnp.where(rows, diag, 1.0))
-
-
 def stacked_sparse_gp_model(
     X: jax.Array, input_mask: jax.Array, output_mask: jax.Array, *,
     config: SparseGPConfig,
@@ -312,11 +243,10 @@ def stacked_sparse_gp_model(
         Padded outputs have mean 0 and finite variances; mask them out.
     """
     check_stackable(config)
-    G, P = output_mask.shape
-    variance, lengthscale = _hyperparameters_model(input_mask, config)
-    Z = numpyro.param("Z", lambda key: jax.random.normal(
-        key, (G, config.num_inducing, input_mask.shape[1])))
-    Z = jnp.where(input_mask[:, None, :], Z, 0.0)
+    (G, D), P = input_mask.shape, output_mask.shape[1]
+    variance, lengthscale = _kernel_hyperparameters_model(D, (G,), config)
+    lengthscale = jnp.where(input_mask, lengthscale, 1.0)
+    Z = jnp.where(input_mask[:, None, :], _inducing_inputs(D, (G,), config), 0.0)
     kernel = get_kernel(config.kernel)
     Kzz = jax.vmap(lambda z, v, ls: kernel(z, z, v, ls))(Z, variance, lengthscale)
     Kzx = jax.vmap(kernel)(Z, X, variance, lengthscale)  # (G, M, N)
@@ -324,7 +254,7 @@ def stacked_sparse_gp_model(
     A = inverse_cholesky(Kzz, config.jitter) @ Kzx  # (G, M, N) = L_z⁻¹ K_zx
     u = numpyro.sample("u", WhitenedInducingPrior((G, P), config.num_inducing, X.dtype))
     if config.estimator == "analytic":
-        q = _stacked_q(output_mask, config)
+        q = q_u((G, P), config, rows=output_mask)
         coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
     else:
         coeff, factor, diag = u, None, None
@@ -345,8 +275,9 @@ def stacked_sparse_gp_guide(
         The sampled ``u (G, P, M)`` (padded rows drawn from ``N(0, I)``).
     """
     check_stackable(config)
-    _hyperparameters_guide(input_mask, config)
-    return numpyro.sample("u", _stacked_q(output_mask, config))
+    _kernel_hyperparameters_guide(input_mask.shape[1], (input_mask.shape[0],), config,
+                                  input_mask)
+    return numpyro.sample("u", q_u(output_mask.shape, config, rows=output_mask))
 
 
 # --------------------------------------------------------------------------------
@@ -423,17 +354,17 @@ def stack_layer_params(
             raise KeyError(f"{name!r} is not a site of the layer stack")
         axis = axes[name]
         parts = []
-        for g, layer in enumerate(layers):
+        for layer in layers:
             v = np.asarray(layer[name])
             if axis is not None:
                 ax = v.ndim - 1 if axis == "D" else 0
                 width = layout.d_in if axis == "D" else layout.d_out
-                pad = [(0, 0)] * v.ndim
-                pad[ax] = (0, width - v.shape[ax])
-                if name == "q_scale_tril":
+                if name == "q_scale_tril":  # padded rows: the identity factor
                     eye = np.broadcast_to(np.eye(v.shape[-1]), (width,) + v.shape[1:])
                     v = np.concatenate([v, eye[v.shape[0]:]], axis=0)
                 else:
+                    pad = [(0, 0)] * v.ndim
+                    pad[ax] = (0, width - v.shape[ax])
                     v = np.pad(v, pad, constant_values=_PAD_VALUE.get(name, 0.0))
             parts.append(v)
         is_extra = extra is not None and name in extra

@@ -217,14 +217,29 @@ def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
                full_batch: bool, packing: ParamPacking,
                axes: dict[str, int | None]) -> tuple | None:
     """A hashable key of what the step closes over, or ``None`` (then no caching)."""
+    return _hashable_key(arch, config, train_config, n_total, full_batch,
+                         train_config.clip_norm, packing, tuple(sorted(axes.items())))
+
+
+def _remember(cache: OrderedDict, key: tuple, value: Any) -> None:
+    """Store ``value`` as the most recent entry, dropping the oldest beyond
+    ``_STEP_CACHE_SIZE``."""
+    cache[key] = value
+    cache.move_to_end(key)
+    while len(cache) > _STEP_CACHE_SIZE:
+        cache.popitem(last=False)
+
+
+def _hashable_key(
+    arch: Any, config: Any, train_config: TrainConfig, n_total: int, *extra: Any
+) -> tuple | None:
+    """What a model and guide of ``arch`` close over (and ``extra``), as a hashable
+    key, or ``None`` for an unhashable config or architecture state."""
+    key = (type(arch), tuple(sorted(vars(arch).items())), config, n_total,
+           int(train_config.num_particles), bool(jax.config.jax_enable_x64), *extra)
     try:
-        key = (
-            type(arch), tuple(sorted(vars(arch).items())), config, n_total, full_batch,
-            int(train_config.num_particles), train_config.clip_norm,
-            bool(jax.config.jax_enable_x64), packing, tuple(sorted(axes.items())),
-        )
         hash(key)
-    except TypeError:  # an unhashable config or architecture state
+    except TypeError:
         return None
     return key
 
@@ -309,12 +324,7 @@ def _initial_state(
     the step; when a transform holds a traced value (a constraint whose bounds the
     model computes), it is run eagerly instead.
     """
-    try:
-        svi_key = (type(arch), tuple(sorted(vars(arch).items())), config, n_total,
-                   int(train_config.num_particles), bool(jax.config.jax_enable_x64))
-        hash(svi_key)
-    except TypeError:  # an unhashable config or architecture state
-        svi_key = None
+    svi_key = _hashable_key(arch, config, train_config, n_total)
     cached = _INIT_CACHE.get(svi_key) if svi_key is not None else None
     if cached is None:
         svi = SVI(
@@ -335,10 +345,7 @@ def _initial_state(
         state = svi.init(key, batch, init_params=init_params)
         return svi.optim.get_params(state.optim_state), svi.constrain_fn.args[0]
     if svi_key is not None:
-        _INIT_CACHE[svi_key] = cached
-        _INIT_CACHE.move_to_end(svi_key)
-        while len(_INIT_CACHE) > _STEP_CACHE_SIZE:
-            _INIT_CACHE.popitem(last=False)
+        _remember(_INIT_CACHE, svi_key, cached)
     return uparams, transforms
 
 
@@ -387,9 +394,7 @@ def prepare_svi(
         )
         if cache_key is not None:
             _STEP_CACHE_STATS["misses"] += 1
-            _STEP_CACHE[cache_key] = (step, elbo, tx)
-            while len(_STEP_CACHE) > _STEP_CACHE_SIZE:
-                _STEP_CACHE.popitem(last=False)
+            _remember(_STEP_CACHE, cache_key, (step, elbo, tx))
     state = packing.pack(uparams)
     return SVISetup(
         step=step, state=state, packing=packing, opt_state=tx.init(state), data=data,

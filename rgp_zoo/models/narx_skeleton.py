@@ -433,7 +433,15 @@ class SkeletonNARX(SVIArchitecture):
         self, st: JointStructure, config: Config, d_u: int
     ) -> tuple[tuple[int, ...], ...]:
         """The joints (indices into ``st``) of each stack the model evaluates."""
-        return partition_layers(self.layout(st, config, d_u), config.stacks)
+        return tuple(members for members, _ in self._stack_layouts(st, config, d_u))
+
+    def _stack_layouts(
+        self, st: JointStructure, config: Config, d_u: int
+    ) -> list[tuple[tuple[int, ...], StackLayout]]:
+        """Each stack's joints and its layout."""
+        layout = self.layout(st, config, d_u)
+        return [(members, layout.subset(members))
+                for members in partition_layers(layout, config.stacks)]
 
     def layout(self, st: JointStructure, config: Config, d_u: int) -> StackLayout:
         """The joints' widths: ``D^j_in = L_y P_j + L_u (P_π(j) + D_u)`` as coupled."""
@@ -480,7 +488,6 @@ class SkeletonNARX(SVIArchitecture):
         self.check_data(train, config)
         st = self.structure(train[0].y_names, config)
         d_u = train[0].D_u if config.uses_control else 0
-        layout = self.layout(st, config, d_u)
         xs, ys = [], []
         for j in range(st.n_joints):
             x_parts, y_parts = [], []
@@ -493,8 +500,7 @@ class SkeletonNARX(SVIArchitecture):
             xs.append(np.concatenate(x_parts, axis=0))
             ys.append(np.concatenate(y_parts, axis=0))
         out: dict[str, np.ndarray] = {}
-        for s, members in enumerate(partition_layers(layout, config.stacks)):
-            sub = layout.subset(members)
+        for s, (members, sub) in enumerate(self._stack_layouts(st, config, d_u)):
             out[f"X/{s}"] = sub.pad_inputs([xs[j] for j in members])
             out[f"Y/{s}"] = sub.pad_outputs([ys[j] for j in members])
             out[f"input_mask/{s}"] = sub.input_mask
@@ -606,9 +612,8 @@ class SkeletonNARX(SVIArchitecture):
             return {b: {k.removeprefix(f"joint/{b}/"): np.asarray(v)
                         for k, v in params.items() if k.startswith(f"joint/{b}/")}
                     for b in st.names}
-        layout = self.layout(st, config, d_u)
         out: dict[str, dict[str, np.ndarray]] = {}
-        for s, members in enumerate(self.stacks(st, config, d_u)):
+        for s, (members, sub) in enumerate(self._stack_layouts(st, config, d_u)):
             noise = params.get(f"{PREFIX}/{s}/noise")
             if noise is None or np.shape(noise)[0] != len(members):
                 raise IncompatibleDataError(
@@ -616,8 +621,7 @@ class SkeletonNARX(SVIArchitecture):
                     f"data (stack {s}: {len(members)} joints expected, params "
                     f"{None if noise is None else np.shape(noise)})"
                 )
-            views = unstack_layer_params(params, f"{PREFIX}/{s}/f",
-                                         layout.subset(members), extra=_NOISE)
+            views = unstack_layer_params(params, f"{PREFIX}/{s}/f", sub, extra=_NOISE)
             for j, view in zip(members, views, strict=True):
                 out[st.names[j]] = {("noise" if k == "noise" else f"f/{k}"): v
                                     for k, v in view.items()}
@@ -629,13 +633,11 @@ class SkeletonNARX(SVIArchitecture):
     ) -> dict[str, np.ndarray]:
         """The inverse of :meth:`joint_params`: per-joint GP-NARX params (by joint
         name, GP-NARX's site names) as the stack's ``joints/...`` params."""
-        layout = self.layout(st, config, d_u)
         out: dict[str, np.ndarray] = {}
-        for s, members in enumerate(self.stacks(st, config, d_u)):
+        for s, (members, sub) in enumerate(self._stack_layouts(st, config, d_u)):
             layers = [{k.removeprefix("f/"): np.asarray(v)
                        for k, v in joints[st.names[j]].items()} for j in members]
-            out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f",
-                                          layout.subset(members), extra=_NOISE))
+            out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f", sub, extra=_NOISE))
         return out
 
     def fit(
