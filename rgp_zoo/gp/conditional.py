@@ -41,7 +41,13 @@ import jax.numpy as jnp
 from rgp_zoo.gp.inducing import InducingPosterior
 from rgp_zoo.gp.linalg import quadratic_traces, solve_lower, solve_upper
 
-__all__ = ["conditional", "conditional_from_q", "projection", "summed_moments"]
+__all__ = [
+    "conditional",
+    "conditional_from_q",
+    "projected_moments",
+    "projection",
+    "summed_moments",
+]
 
 
 def projection(Lz: jax.Array, Kzx: jax.Array, whiten: bool) -> tuple[jax.Array, jax.Array]:
@@ -100,10 +106,27 @@ def conditional(
         return _conditional_summed(Kzx, Kxx, Lz, q_loc, q_cov_factor, q_cov_diag,
                                    whiten=whiten)
     A, B = projection(Lz, Kzx, whiten)
+    return projected_moments(A, B, Kxx, q_loc, q_cov_factor, q_cov_diag,
+                             full_cov=full_cov)
+
+
+def projected_moments(
+    A: jax.Array, B: jax.Array, Kxx: jax.Array, q_loc: jax.Array,
+    q_cov_factor: jax.Array | None = None, q_cov_diag: jax.Array | None = None, *,
+    full_cov: bool = False,
+) -> tuple[jax.Array, jax.Array]:
+    """:func:`conditional`'s moments from the projections of :func:`projection`.
+
+    Args:
+        A: ``(Pk, M, N)``, ``L_z⁻¹ K_zx``.
+        B: ``(Pk, M, N)``, ``A`` (whitened) or ``K_zz⁻¹ K_zx``.
+        Kxx, q_loc, q_cov_factor, q_cov_diag, full_cov: as in :func:`conditional`.
+    """
     P = q_loc.shape[0]
+    N = A.shape[-1]
     mean = _project(q_loc, B, "pm,mn->pn", "pm,pmn->pn")
     if not full_cov:
-        var = jnp.broadcast_to(Kxx - jnp.sum(A * A, axis=-2), (P, Kzx.shape[-1]))
+        var = jnp.broadcast_to(Kxx - jnp.sum(A * A, axis=-2), (P, N))
         if q_cov_factor is not None:
             FtB = _project(q_cov_factor, B, "pmk,mn->pkn", "pmk,pmn->pkn")
             var = var + jnp.sum(FtB * FtB, axis=-2)

@@ -49,14 +49,15 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.distributions import constraints
 
-from rgp_zoo.gp.conditional import conditional
+from rgp_zoo.gp.conditional import conditional, projected_moments, summed_moments
 from rgp_zoo.gp.inducing import (
     Q_FAMILIES,
     InducingPosterior,
+    WhitenedInducingPrior,
     inducing_prior,
 )
 from rgp_zoo.gp.kernels import KERNELS, get_kernel
-from rgp_zoo.gp.linalg import cholesky
+from rgp_zoo.gp.linalg import cholesky, inverse_cholesky
 
 __all__ = [
     "GPLayerPosterior",
@@ -321,7 +322,7 @@ def _kernel_blocks(
     X: jax.Array, Z: jax.Array, variance: jax.Array, lengthscale: jax.Array,
     config: SparseGPConfig, d_out: int,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """``Lz (Pk, M, M)``, ``Kzx (Pk, M, N)``, ``kxx (Pk, N)``."""
+    """``Kzz (Pk, M, M)`` (no jitter), ``Kzx (Pk, M, N)``, ``kxx (Pk, N)``."""
     kernel = get_kernel(config.kernel)
     if config.kernel_batch:
         _warn_batched_cholesky_hazard(d_out)
@@ -336,7 +337,7 @@ def _kernel_blocks(
         Kzz = jax.vmap(lambda z, v, ls: kernel(z, z, v, ls))(Zb, vb, lb)
         Kzx = jax.vmap(lambda z, v, ls: kernel(z, X, v, ls))(Zb, vb, lb)
         kxx = jax.vmap(lambda v, ls: kernel.diag(X, v, ls))(vb, lb)
-    return cholesky(Kzz, config.jitter), Kzx, kxx
+    return Kzz, Kzx, kxx
 
 
 def sparse_gp_model(
@@ -361,7 +362,23 @@ def sparse_gp_model(
     variance, lengthscale = _kernel_hyperparameters_model(
         d_in, _kernel_batch(d_out, config), config)
     Z = _inducing_inputs(d_in, () if config.share_inducing else (d_out,), config)
-    Lz, Kzx, kxx = _kernel_blocks(X, Z, variance, lengthscale, config, d_out)
+    Kzz, Kzx, kxx = _kernel_blocks(X, Z, variance, lengthscale, config, d_out)
+    if config.whiten and not config.kernel_batch:
+        # one kernel matrix, whitened: L_z⁻¹ as a matrix (its reverse pass has no
+        # LAPACK call), so A = L_z⁻¹ K_zx is a matrix product and no solve with N
+        # right-hand sides remains, forward or backward (a 100 x 500 solve takes
+        # 3-4x the time of the product on the 2-core machines)
+        A = inverse_cholesky(Kzz, config.jitter) @ Kzx
+        u = numpyro.sample("u", WhitenedInducingPrior(d_out, A.shape[-2], A.dtype))
+        if config.estimator == "analytic":
+            q = q_u(d_out, config)
+            coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
+        else:
+            coeff, factor, diag = u, None, None
+        if summed_var:
+            return summed_moments(A, kxx, coeff, factor, diag)
+        return projected_moments(A, A, kxx, coeff, factor, diag)
+    Lz = cholesky(Kzz, config.jitter)
     u = numpyro.sample("u", inducing_prior(d_out, Lz, config.whiten))
     if config.estimator == "analytic":
         q = q_u(d_out, config)
@@ -467,7 +484,8 @@ def _posterior_factors(
 ) -> tuple[jax.Array, jax.Array]:
     """``L_z`` and ``K_zz⁻¹`` ``(Pk, M, M)`` (concrete inputs: escalating jitter)."""
     X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
-    Lz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
+    Kzz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
+    Lz = cholesky(Kzz, config.jitter)
     eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
     Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
     return Lz, jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv

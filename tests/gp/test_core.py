@@ -322,3 +322,71 @@ def test_layer_posterior_matches_the_eager_factors_and_escalates_jitter():
     assert np.all(np.isfinite(post.Kzz_inv))
     ref = cholesky(singular, 1e-16)  # escalated
     np.testing.assert_allclose(post.Lz[0], ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("estimator", ["analytic", "sampled_u"])
+@pytest.mark.parametrize("family", ["full", "mean_field", "low_rank"])
+def test_layer_projection_by_inverse_factor_equals_the_cholesky_conditional(
+    family, estimator
+):
+    """A whitened layer with one kernel matrix projects with ``L_z⁻¹`` as a matrix
+    (``sparse_gp_model``); its moments, summed or not, and their gradients with
+    respect to the kernel's inputs and hyperparameters are those of
+    :func:`conditional` with the Cholesky factor and triangular solves."""
+    from numpyro.handlers import seed, substitute
+
+    from rgp_zoo.gp.layer import sparse_gp_model
+
+    rng = np.random.default_rng(8)
+    P, M, D = 3, 7, 4
+    X = jnp.asarray(rng.normal(size=(13, D)))
+    cfg = SparseGPConfig(num_inducing=M, q_family=family, q_rank=2,
+                         estimator=estimator)
+    q = _families(rng, P, M)[family]
+    params = {"Z": jnp.asarray(rng.normal(size=(M, D))), "kernel/variance": 1.3,
+              "kernel/lengthscale": jnp.asarray(rng.uniform(0.8, 2.0, size=D)),
+              "u": jnp.asarray(rng.normal(size=(P, M))), "q_loc": q.loc}
+    if family == "full":
+        params["q_scale_tril"] = q.cov_factor
+    elif family == "mean_field":
+        params["q_scale"] = jnp.sqrt(q.cov_diag)
+    else:
+        params["q_cov_factor"], params["q_cov_diag"] = q.cov_factor, q.cov_diag
+
+    def layer(p, summed):  # noqa: ANN001, ANN202
+        return substitute(seed(sparse_gp_model, 0), data=p)(
+            X, d_out=P, config=cfg, summed_var=summed)
+
+    def reference(p, summed):  # noqa: ANN001, ANN202
+        k = get_kernel("rbf")
+        ls = p["kernel/lengthscale"]
+        Lz = cholesky(k(p["Z"], p["Z"], p["kernel/variance"], ls)[None], cfg.jitter)
+        Kzx, kxx = k(p["Z"], X, p["kernel/variance"], ls)[None], k.diag(
+            X, p["kernel/variance"], ls)[None]
+        if estimator == "sampled_u":
+            return conditional(Kzx, kxx, Lz, p["u"], whiten=True, summed_var=summed)
+        qp = InducingPosterior(
+            p["q_loc"],
+            p.get("q_scale_tril", p.get("q_cov_factor")),
+            p["q_scale"] ** 2 if "q_scale" in p else p.get("q_cov_diag"),
+            factor_is_tril=family == "full")
+        return conditional(Kzx, kxx, Lz, qp.loc, qp.cov_factor, qp.cov_diag,
+                           whiten=True, summed_var=summed)
+
+    for summed in (False, True):
+        for got, ref in zip(layer(params, summed), reference(params, summed),
+                            strict=True):
+            np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-13)
+        weights = jnp.asarray(rng.normal(size=(2, P, 13)))
+
+        def scalar(fn, Z, ls, summed=summed, w=weights):  # noqa: ANN001, ANN202
+            mean, var = fn(dict(params, **{"Z": Z, "kernel/lengthscale": ls}), summed)
+            w_var = w[1] if var.ndim == 2 else w[1, :, 0]
+            return jnp.sum(w[0] * mean) + jnp.sum(w_var * var)
+
+        got = jax.grad(lambda Z, ls: scalar(layer, Z, ls), (0, 1))(
+            params["Z"], params["kernel/lengthscale"])
+        ref = jax.grad(lambda Z, ls: scalar(reference, Z, ls), (0, 1))(
+            params["Z"], params["kernel/lengthscale"])
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-11)

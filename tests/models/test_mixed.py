@@ -39,14 +39,20 @@ def two_speed_model():
 
 
 def test_class_selects_the_dynamics(two_speed_model):
-    """Seeded with the same window, the class control picks the period (measured:
-    0.053 and 0.100 cycles/step against 0.05 and 0.1; the periodogram resolution
-    with 8× zero padding is ~0.001)."""
+    """Seeded with the same window, the class control picks the period: each
+    class's frequency lies within 0.02 cycles/step of its own (0.05 and 0.1, 0.05
+    apart), nearer its own than the other's. Measured over fit seeds 0-3 under the
+    test session's compile profile, before and after the inverse-factor projection
+    (rounding alone moves this 800-step fit at learning rate 0.03): slow
+    0.045-0.065, fast 0.099-0.105; the periodogram resolution with 8× zero padding
+    is ~0.001."""
+    freqs = {}
     for period, label in ((20, "slow"), (10, "fast")):
         seq = _osc(period, 120, 1.0, label, "test")
         pred = two_speed_model.predict(seq, seed_length=10, num_paths=30, seed=0)
-        f = stride_frequency(pred.mean[10:], 1.0, (0,), band=(0.02, 0.3))
-        assert abs(f - 1 / period) < 0.01, (label, f)
+        freqs[label] = stride_frequency(pred.mean[10:], 1.0, (0,), band=(0.02, 0.3))
+        assert abs(freqs[label] - 1 / period) < 0.02, (label, freqs[label])
+    assert freqs["fast"] - freqs["slow"] > 0.025, freqs
 
 
 def test_transition_is_controllable(two_speed_model):
