@@ -32,9 +32,20 @@ _PACKED_LIMIT = f"{PACK_MAX_SIZE // 1024} Ki"
 def _updated_line(report: dict) -> str:
     ups = report.get("updated") or []
     ups = [ups] if isinstance(ups, dict) else ups
+    ceiling = report.get("ceiling", {}).get("f64", {}).get("1024^3", {})
+
+    def speed(up: dict) -> str:
+        rate = up.get("gemm_f64_1024")
+        if rate is None or not ceiling:
+            return ""
+        return (f"; f64 GEMM 1024^3 {rate:.1f} GFLOP/s, against "
+                f"{ceiling['median_gflops']:.1f} in the matmul ceiling below")
+
     lines = [
-        f"Re-measured afterwards with `{up['command']}`: {', '.join(up['parts'])} "
-        f"(load {up['load_start']} → {up['load_end']})."
+        f"Re-measured afterwards with `{up['command']}`"
+        + (f" at commit {up['commit']}" if up.get("commit") else "")
+        + f": {', '.join(up['parts'])} (load {up['load_start']} → {up['load_end']}"
+        f"{speed(up)})."
         for up in ups
     ]
     return "\n\n".join(lines) + "\n" if lines else ""

@@ -429,6 +429,22 @@ def work_ceiling(task: dict) -> dict:
     return out
 
 
+def _commit() -> str:
+    """The checked-out commit (short hash; ``+`` if the tree has changes)."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True,
+                              text=True).stdout.strip()
+
+    head = git("rev-parse", "--short", "HEAD")
+    return head + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
+def _gemm_rate() -> float | None:
+    """Median f64 GFLOP/s of a 1024^3 product now (a :func:`work_ceiling` worker)."""
+    r = run_worker("ceiling", {"precision": "f64"}, 300).get("result")
+    return r["1024^3"]["median_gflops"] if isinstance(r, dict) else None
+
+
 def work_steps(task: dict) -> list[dict]:
     """rgp_zoo's step vs the plain step for each config (one precision)."""
     import jax
@@ -1653,6 +1669,10 @@ def main(argv: list[str] | None = None) -> int:
             "command": report["command"],
             "load_start": report["load_start"],
             "load_end": report["load_end"],
+            # the shared machines' speed drifts by up to 2x over days: the GEMM
+            # rate of this run, to set against the ceiling table's
+            "gemm_f64_1024": _gemm_rate(),
+            "commit": _commit(),
         }
         for up in updates:
             up["parts"] = [x for x in up["parts"] if x not in measured]

@@ -10,6 +10,15 @@ Under JAX's partitionable threefry (``jax_threefry_partitionable``, the default)
 every value depends only on its index, so the result equals
 ``jax.random.normal(key, shape)`` exactly; otherwise it is an equally valid,
 different draw.
+
+The draw is materialised once: XLA otherwise fuses the normal transform (an
+``erf_inv`` polynomial per value) into a consumer larger than the draw and
+recomputes it for every element of that consumer — the reverse pass of ``F ε``
+over the ``full`` q(u) factors ``(62, 100, 100)`` of the latent RGP's emission
+evaluated the 6200 values of ``ε`` for each of its 620 000 entries. XLA's CPU
+pipeline removes ``optimization_barrier`` before fusion, so :func:`_materialised`
+ends the draw with a reduction, which XLA never fuses into an elementwise
+consumer.
 """
 
 from __future__ import annotations
@@ -35,4 +44,12 @@ def standard_normal(
     """
     if dtype is None:
         dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
-    return jax.random.normal(key, (math.prod(shape),), dtype).reshape(shape)
+    flat = jax.random.normal(key, (math.prod(shape),), dtype)
+    return _materialised(flat).reshape(shape)
+
+
+def _materialised(x: jax.Array) -> jax.Array:
+    """``x`` itself (``x + 0``, exact), computed by a reduction over ``[x, 0]`` so
+    that XLA materialises it instead of fusing (and recomputing) its producer into
+    each consumer."""
+    return jnp.sum(jnp.stack([x, jnp.zeros_like(x)]), axis=0)

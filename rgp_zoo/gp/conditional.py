@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 
 from rgp_zoo.gp.inducing import InducingPosterior
-from rgp_zoo.gp.linalg import quadratic_traces, solve_lower, solve_upper
+from rgp_zoo.gp.linalg import diagonal, quadratic_traces, solve_lower, solve_upper
 
 __all__ = [
     "conditional",
@@ -194,7 +194,7 @@ def summed_moments(
         HF = jnp.einsum("pmk,plm->plk", q_cov_factor, H)
         var_sum = var_sum + jnp.sum(q_cov_factor * HF, axis=(-2, -1))
     if q_cov_diag is not None:
-        h = jnp.diagonal(H, axis1=-2, axis2=-1)  # (Pk, M)
+        h = diagonal(H)  # (Pk, M)
         var_sum = var_sum + jnp.sum(q_cov_diag * (h[0] if shared else h), axis=-1)
     return mean, var_sum
 

@@ -27,11 +27,13 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from numpyro.distributions import Distribution, Independent, MultivariateNormal, Normal
 from numpyro.distributions import constraints
 from numpyro.distributions.kl import kl_divergence
+from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
 
-from rgp_zoo.gp.linalg import solve_lower
+from rgp_zoo.gp.linalg import diagonal, place_strict_lower, solve_lower
 from rgp_zoo.noise import standard_normal
 
 __all__ = [
@@ -41,9 +43,51 @@ __all__ = [
     "WhitenedInducingPrior",
     "inducing_prior",
     "kl_to_prior",
+    "softplus_tril",
+    "SoftplusTrilTransform",
 ]
 
 Q_FAMILIES = ("full", "mean_field", "low_rank")
+
+
+class _SoftplusTril(type(constraints.softplus_lower_cholesky)):
+    """NumPyro's ``softplus_lower_cholesky``, bijected by :class:`SoftplusTrilTransform`."""
+
+
+#: the constraint of the ``full`` family's ``q_scale_tril`` (lower-triangular,
+#: positive diagonal): NumPyro's ``softplus_lower_cholesky`` with its transform
+#: written without scatter
+softplus_tril = _SoftplusTril()
+
+
+class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
+    """NumPyro's ``SoftplusLowerCholeskyTransform``, the same map on the same
+    unconstrained layout (``(..., n(n+1)/2)``: the ``n(n−1)/2`` entries below the
+    diagonal row by row, then the ``n`` diagonal entries before the softplus),
+    placed and read back by gathers (:func:`~rgp_zoo.gp.linalg.place_strict_lower`,
+    :func:`~rgp_zoo.gp.linalg.diagonal`), so that neither direction nor their
+    reverse passes scatter.
+    """
+
+    codomain = softplus_tril
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        n = round((math.sqrt(1 + 8 * x.shape[-1]) - 1) / 2)
+        diag = jax.nn.softplus(x[..., -n:])
+        return place_strict_lower(x[..., :-n], n) + diag[..., None] * jnp.eye(
+            n, dtype=x.dtype)
+
+    def _inverse(self, y: jax.Array) -> jax.Array:
+        n = y.shape[-1]
+        rows, cols = np.tril_indices(n, -1)
+        below = jnp.take(y.reshape(y.shape[:-2] + (n * n,)), rows * n + cols, axis=-1)
+        d = diagonal(y)
+        return jnp.concatenate([below, d + jnp.log(-jnp.expm1(-d))], axis=-1)
+
+
+@biject_to.register(_SoftplusTril)
+def _softplus_tril_transform(constraint: _SoftplusTril) -> SoftplusTrilTransform:
+    return SoftplusTrilTransform()
 
 
 class InducingPosterior(Distribution):
@@ -133,19 +177,18 @@ class InducingPosterior(Distribution):
         """``log |S|`` per output ``(P,)``, exploiting the family's structure."""
         F, d = self.cov_factor, self.cov_diag
         if d is None and self.factor_is_tril:
-            return 2.0 * jnp.sum(jnp.log(jnp.diagonal(F, axis1=-2, axis2=-1)), -1)
+            return 2.0 * jnp.sum(jnp.log(diagonal(F)), -1)
         if F is None:
             return jnp.sum(jnp.log(d), axis=-1)
         if d is None:
             return 2.0 * jnp.sum(
-                jnp.log(jnp.diagonal(jnp.linalg.cholesky(self.covariance_matrix),
-                                     axis1=-2, axis2=-1)), -1)
+                jnp.log(diagonal(jnp.linalg.cholesky(self.covariance_matrix))), -1)
         # matrix determinant lemma: |D + F Fᵀ| = |D| |I + Fᵀ D⁻¹ F|
         K = F.shape[-1]
         cap = jnp.eye(K, dtype=F.dtype) + jnp.swapaxes(F, -1, -2) @ (F / d[..., None])
         Lc = jnp.linalg.cholesky(cap)
         return jnp.sum(jnp.log(d), -1) + 2.0 * jnp.sum(
-            jnp.log(jnp.diagonal(Lc, axis1=-2, axis2=-1)), -1)
+            jnp.log(diagonal(Lc)), -1)
 
     def log_prob(self, value: jax.Array) -> jax.Array:
         """Log density (dense ``O(M³)``; the ELBO uses the closed-form KL instead)."""
@@ -219,8 +262,7 @@ def kl_to_prior(q: InducingPosterior, Lz: jax.Array | None) -> jax.Array:
             trace = trace + jnp.sum(q.cov_diag * jnp.sum(Linv**2, axis=-2), axis=-1)
         alpha = solve_lower(Lz, m[..., None])[..., 0]
         maha = jnp.sum(alpha * alpha, axis=-1)
-        logdet_p = 2.0 * jnp.sum(
-            jnp.log(jnp.diagonal(Lz, axis1=-2, axis2=-1)), axis=-1)
+        logdet_p = 2.0 * jnp.sum(jnp.log(diagonal(Lz)), axis=-1)
     return 0.5 * (trace + maha - M + logdet_p - q.log_det())
 
 

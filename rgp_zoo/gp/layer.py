@@ -55,6 +55,7 @@ from rgp_zoo.gp.inducing import (
     InducingPosterior,
     WhitenedInducingPrior,
     inducing_prior,
+    softplus_tril,
 )
 from rgp_zoo.gp.kernels import KERNELS, get_kernel
 from rgp_zoo.gp.linalg import cholesky, inverse_cholesky
@@ -272,7 +273,7 @@ def q_u(
         eye = jnp.eye(M)
         tril = numpyro.param(
             "q_scale_tril", jnp.broadcast_to(s0 * eye, batch + (M, M)),
-            constraint=constraints.softplus_lower_cholesky,
+            constraint=softplus_tril,
         )
         tril = held(tril, eye, keep2)
         return InducingPosterior(loc, tril, None, factor_is_tril=True)

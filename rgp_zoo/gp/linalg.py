@@ -5,6 +5,8 @@ This is the only place that adds jitter or factorises a kernel matrix.
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,7 +16,9 @@ __all__ = [
     "CholeskyError",
     "add_jitter",
     "cholesky",
+    "diagonal",
     "inverse_cholesky",
+    "place_strict_lower",
     "quadratic_traces",
     "solve_lower",
     "solve_upper",
@@ -25,10 +29,66 @@ class CholeskyError(np.linalg.LinAlgError):
     """A kernel matrix stayed non-positive-definite after escalating jitter."""
 
 
+# Reverse passes without scatter. jnp.diagonal is a gather and autodiff transposes
+# it into a scatter-add, as it does the scatter that places a vector in a matrix;
+# without XLA's fusion emitters (the "fast-compile" profile) each scatter is a loop
+# over its elements on CPU (the latent RGP's step: 26 of 124 ms in one of them).
+# Both maps are injective, so their transposes are a product with the identity and
+# a gather, which these custom VJPs use.
+
+
+@jax.custom_vjp
+def diagonal(X: jax.Array) -> jax.Array:
+    """``diag X (..., n)`` of ``X (..., n, n)``; its reverse pass is ``ḡ ⊙ I``."""
+    return jnp.diagonal(X, axis1=-2, axis2=-1)
+
+
+def _diagonal_fwd(X: jax.Array) -> tuple[jax.Array, None]:
+    return diagonal(X), None
+
+
+def _diagonal_bwd(_: None, g: jax.Array) -> tuple[jax.Array]:
+    return (g[..., :, None] * jnp.eye(g.shape[-1], dtype=g.dtype),)
+
+
+diagonal.defvjp(_diagonal_fwd, _diagonal_bwd)
+
+
+def _strict_lower_positions(n: int) -> np.ndarray:
+    """Flat positions ``i·n + j`` of the entries ``j < i``, row by row (the order of
+    ``numpy.tril_indices(n, -1)`` and of NumPyro's ``vec_to_tril_matrix``)."""
+    rows, cols = np.tril_indices(n, -1)
+    return rows * n + cols
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(1,))
+def place_strict_lower(t: jax.Array, n: int) -> jax.Array:
+    """The ``(..., n, n)`` matrix with ``t (..., n(n−1)/2)`` below the diagonal, row
+    by row, and zeros elsewhere (one gather; its reverse pass is a gather too)."""
+    pos = _strict_lower_positions(n)
+    source = np.full(n * n, pos.size)  # positions off the strict lower triangle
+    source[pos] = np.arange(pos.size)  # read the appended zero
+    padded = jnp.concatenate([t, jnp.zeros(t.shape[:-1] + (1,), t.dtype)], axis=-1)
+    out = jnp.take(padded, source, axis=-1, mode="clip")
+    return out.reshape(t.shape[:-1] + (n, n))
+
+
+def _place_fwd(t: jax.Array, n: int) -> tuple[jax.Array, None]:
+    return place_strict_lower(t, n), None
+
+
+def _place_bwd(n: int, _: None, g: jax.Array) -> tuple[jax.Array]:
+    flat = g.reshape(g.shape[:-2] + (n * n,))
+    return (jnp.take(flat, _strict_lower_positions(n), axis=-1, mode="clip"),)
+
+
+place_strict_lower.defvjp(_place_fwd, _place_bwd)
+
+
 def add_jitter(K: jax.Array, jitter: float) -> jax.Array:
     """``K + jitter · mean(diag K) · I`` on the last two axes (relative jitter)."""
     n = K.shape[-1]
-    scale = jnp.mean(jnp.diagonal(K, axis1=-2, axis2=-1), axis=-1)[..., None, None]
+    scale = jnp.mean(diagonal(K), axis=-1)[..., None, None]
     return K + (jitter * scale) * jnp.eye(n, dtype=K.dtype)
 
 

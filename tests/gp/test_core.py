@@ -390,3 +390,64 @@ def test_layer_projection_by_inverse_factor_equals_the_cholesky_conditional(
             params["Z"], params["kernel/lengthscale"])
         for g, r in zip(got, ref, strict=True):
             np.testing.assert_allclose(g, r, rtol=1e-9, atol=1e-11)
+
+
+def _scatters(hlo: str) -> int:
+    """Scatter instructions in compiled HLO text (not names in its metadata)."""
+    import re
+
+    return len(re.findall(r"\sscatter\(", hlo))
+
+
+def test_softplus_tril_transform_is_numpyros_without_scatter():
+    """q(u)'s ``full`` factor: the same map, inverse, log-Jacobian and gradients as
+    NumPyro's ``SoftplusLowerCholeskyTransform`` on the same unconstrained layout,
+    and no scatter in the compiled gradient (XLA's CPU backend without fusion
+    emitters runs each scatter as a loop over its elements)."""
+    from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
+
+    from rgp_zoo.gp.inducing import SoftplusTrilTransform, softplus_tril
+
+    ours, theirs = biject_to(softplus_tril), SoftplusLowerCholeskyTransform()
+    assert isinstance(ours, SoftplusTrilTransform)
+    x = jnp.asarray(np.random.default_rng(9).normal(size=(3, 2, 21)))  # n = 6
+    y = ours(x)
+    np.testing.assert_array_equal(y, theirs(x))
+    assert softplus_tril.check(y).all()
+    np.testing.assert_allclose(ours.inv(y), theirs.inv(y), rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(ours.inv(y), x, rtol=1e-12, atol=1e-13)
+    np.testing.assert_array_equal(ours.log_abs_det_jacobian(x, y),
+                                  theirs.log_abs_det_jacobian(x, y))
+    w = jnp.asarray(np.random.default_rng(10).normal(size=(3, 2, 6, 6)))
+
+    def loss(t, x):  # noqa: ANN001, ANN202
+        L = t(x)
+        return jnp.sum(w * L) + jnp.sum(jnp.log(jnp.diagonal(L, axis1=-2, axis2=-1)))
+
+    g = jax.grad(lambda x: loss(ours, x))
+    np.testing.assert_allclose(g(x), jax.grad(lambda x: loss(theirs, x))(x), rtol=1e-14)
+    assert not _scatters(jax.jit(g).lower(x).compile().as_text())
+
+
+def test_diagonal_and_strict_lower_placement_reverse_passes():
+    """``linalg.diagonal`` and ``linalg.place_strict_lower``: values and gradients of
+    ``jnp.diagonal`` and of NumPyro's ``vec_to_tril_matrix``, with no scatter."""
+    from numpyro.distributions.util import vec_to_tril_matrix
+
+    from rgp_zoo.gp.linalg import diagonal, place_strict_lower
+
+    rng = np.random.default_rng(11)
+    X = jnp.asarray(rng.normal(size=(4, 5, 5)))
+    t = jnp.asarray(rng.normal(size=(4, 10)))
+    w, v = jnp.asarray(rng.normal(size=(4, 5))), jnp.asarray(rng.normal(size=(4, 5, 5)))
+    np.testing.assert_array_equal(diagonal(X), jnp.diagonal(X, axis1=-2, axis2=-1))
+    np.testing.assert_array_equal(place_strict_lower(t, 5), vec_to_tril_matrix(t, -1))
+    pairs = (
+        (lambda X: jnp.sum(w * diagonal(X) ** 2),
+         lambda X: jnp.sum(w * jnp.diagonal(X, axis1=-2, axis2=-1) ** 2), X),
+        (lambda t: jnp.sum(v * place_strict_lower(t, 5) ** 2),
+         lambda t: jnp.sum(v * vec_to_tril_matrix(t, -1) ** 2), t),
+    )
+    for ours, ref, arg in pairs:
+        np.testing.assert_allclose(jax.grad(ours)(arg), jax.grad(ref)(arg), rtol=1e-14)
+        assert not _scatters(jax.jit(jax.grad(ours)).lower(arg).compile().as_text())
