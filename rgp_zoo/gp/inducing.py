@@ -27,13 +27,12 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from numpyro.distributions import Distribution, Independent, MultivariateNormal, Normal
 from numpyro.distributions import constraints
 from numpyro.distributions.kl import kl_divergence
 from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
 
-from rgp_zoo.gp.linalg import diagonal, place_strict_lower, solve_lower
+from rgp_zoo.gp.linalg import diagonal, place_strict_lower, solve_lower, strict_lower
 from rgp_zoo.noise import standard_normal
 
 __all__ = [
@@ -65,7 +64,7 @@ class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
     unconstrained layout (``(..., n(n+1)/2)``: the ``n(n−1)/2`` entries below the
     diagonal row by row, then the ``n`` diagonal entries before the softplus),
     placed and read back by gathers (:func:`~rgp_zoo.gp.linalg.place_strict_lower`,
-    :func:`~rgp_zoo.gp.linalg.diagonal`), so that neither direction nor their
+    :func:`~rgp_zoo.gp.linalg.strict_lower`, :func:`~rgp_zoo.gp.linalg.diagonal`), so that neither direction nor their
     reverse passes scatter.
     """
 
@@ -78,11 +77,8 @@ class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
             n, dtype=x.dtype)
 
     def _inverse(self, y: jax.Array) -> jax.Array:
-        n = y.shape[-1]
-        rows, cols = np.tril_indices(n, -1)
-        below = jnp.take(y.reshape(y.shape[:-2] + (n * n,)), rows * n + cols, axis=-1)
-        d = diagonal(y)
-        return jnp.concatenate([below, d + jnp.log(-jnp.expm1(-d))], axis=-1)
+        d = diagonal(y)  # softplus⁻¹ below
+        return jnp.concatenate([strict_lower(y), d + jnp.log(-jnp.expm1(-d))], axis=-1)
 
 
 @biject_to.register(_SoftplusTril)

@@ -22,6 +22,7 @@ __all__ = [
     "quadratic_traces",
     "solve_lower",
     "solve_upper",
+    "strict_lower",
 ]
 
 
@@ -32,7 +33,7 @@ class CholeskyError(np.linalg.LinAlgError):
 # Reverse passes without scatter. jnp.diagonal is a gather and autodiff transposes
 # it into a scatter-add, as it does the scatter that places a vector in a matrix;
 # without XLA's fusion emitters (the "fast-compile" profile) each scatter is a loop
-# over its elements on CPU (the latent RGP's step: 26 of 124 ms in one of them).
+# over its elements on CPU (in a profile of the latent RGP's step, 26 of 124 ms).
 # Both maps are injective, so their transposes are a product with the identity and
 # a gather, which these custom VJPs use.
 
@@ -78,11 +79,18 @@ def _place_fwd(t: jax.Array, n: int) -> tuple[jax.Array, None]:
 
 
 def _place_bwd(n: int, _: None, g: jax.Array) -> tuple[jax.Array]:
-    flat = g.reshape(g.shape[:-2] + (n * n,))
-    return (jnp.take(flat, _strict_lower_positions(n), axis=-1, mode="clip"),)
+    return (strict_lower(g),)
 
 
 place_strict_lower.defvjp(_place_fwd, _place_bwd)
+
+
+def strict_lower(Y: jax.Array) -> jax.Array:
+    """The entries of ``Y (..., n, n)`` below the diagonal, row by row,
+    ``(..., n(n−1)/2)``: the inverse of :func:`place_strict_lower` (a gather)."""
+    n = Y.shape[-1]
+    flat = Y.reshape(Y.shape[:-2] + (n * n,))
+    return jnp.take(flat, _strict_lower_positions(n), axis=-1, mode="clip")
 
 
 def add_jitter(K: jax.Array, jitter: float) -> jax.Array:
