@@ -331,7 +331,7 @@ def test_layer_projection_by_inverse_factor_equals_the_cholesky_conditional(
 ):
     """A whitened layer with one kernel matrix projects with ``L_z⁻¹`` as a matrix
     (``sparse_gp_model``); its moments, summed or not, and their gradients with
-    respect to the kernel's inputs and hyperparameters are those of
+    respect to Z and the lengthscales are those of
     :func:`conditional` with the Cholesky factor and triangular solves."""
     from numpyro.handlers import seed, substitute
 
