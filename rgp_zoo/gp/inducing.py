@@ -32,7 +32,13 @@ from numpyro.distributions import constraints
 from numpyro.distributions.kl import kl_divergence
 from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
 
-from rgp_zoo.gp.linalg import diagonal, place_strict_lower, solve_lower, strict_lower
+from rgp_zoo.gp.linalg import (
+    diagonal,
+    place_strict_lower,
+    solve_lower,
+    strict_lower,
+    triangular_inverse,
+)
 from rgp_zoo.noise import standard_normal
 
 __all__ = [
@@ -254,7 +260,7 @@ def kl_to_prior(q: InducingPosterior, Lz: jax.Array | None) -> jax.Array:
         if q.cov_factor is not None:
             trace = trace + jnp.sum(solve_lower(Lz, q.cov_factor) ** 2, axis=(-2, -1))
         if q.cov_diag is not None:
-            Linv = solve_lower(Lz, jnp.broadcast_to(jnp.eye(M, dtype=m.dtype), Lz.shape))
+            Linv = triangular_inverse(Lz)
             trace = trace + jnp.sum(q.cov_diag * jnp.sum(Linv**2, axis=-2), axis=-1)
         alpha = solve_lower(Lz, m[..., None])[..., 0]
         maha = jnp.sum(alpha * alpha, axis=-1)

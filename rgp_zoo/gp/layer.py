@@ -58,7 +58,7 @@ from rgp_zoo.gp.inducing import (
     softplus_tril,
 )
 from rgp_zoo.gp.kernels import KERNELS, get_kernel
-from rgp_zoo.gp.linalg import cholesky, inverse_cholesky
+from rgp_zoo.gp.linalg import cholesky, inverse_cholesky, triangular_inverse
 
 __all__ = [
     "GPLayerPosterior",
@@ -364,30 +364,27 @@ def sparse_gp_model(
         d_in, _kernel_batch(d_out, config), config)
     Z = _inducing_inputs(d_in, () if config.share_inducing else (d_out,), config)
     Kzz, Kzx, kxx = _kernel_blocks(X, Z, variance, lengthscale, config, d_out)
-    if config.whiten and not config.kernel_batch:
-        # one kernel matrix, whitened: L_z⁻¹ as a matrix (its reverse pass has no
-        # LAPACK call), so A = L_z⁻¹ K_zx is a matrix product and no solve with N
-        # right-hand sides remains, forward or backward (a 100 x 500 solve takes
-        # 3-4x the time of the product on the 2-core machines)
+    # whitened with one kernel matrix: project with L_z⁻¹ as a matrix (a product,
+    # no solve forward or backward: linalg.inverse_cholesky); otherwise solve
+    by_inverse = config.whiten and not config.kernel_batch
+    if by_inverse:
         A = inverse_cholesky(Kzz, config.jitter) @ Kzx
-        u = numpyro.sample("u", WhitenedInducingPrior(d_out, A.shape[-2], A.dtype))
-        if config.estimator == "analytic":
-            q = q_u(d_out, config)
-            coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
-        else:
-            coeff, factor, diag = u, None, None
-        if summed_var:
-            return summed_moments(A, kxx, coeff, factor, diag)
-        return projected_moments(A, A, kxx, coeff, factor, diag)
-    Lz = cholesky(Kzz, config.jitter)
-    u = numpyro.sample("u", inducing_prior(d_out, Lz, config.whiten))
+        prior = WhitenedInducingPrior(d_out, A.shape[-2], A.dtype)
+    else:
+        Lz = cholesky(Kzz, config.jitter)
+        prior = inducing_prior(d_out, Lz, config.whiten)
+    u = numpyro.sample("u", prior)
     if config.estimator == "analytic":
         q = q_u(d_out, config)
-        return conditional(
-            Kzx, kxx, Lz, q.loc, q.cov_factor, q.cov_diag, whiten=config.whiten,
-            summed_var=summed_var,
-        )
-    return conditional(Kzx, kxx, Lz, u, whiten=config.whiten, summed_var=summed_var)
+        coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
+    else:
+        coeff, factor, diag = u, None, None
+    if not by_inverse:
+        return conditional(Kzx, kxx, Lz, coeff, factor, diag, whiten=config.whiten,
+                           summed_var=summed_var)
+    if summed_var:
+        return summed_moments(A, kxx, coeff, factor, diag)
+    return projected_moments(A, A, kxx, coeff, factor, diag)
 
 
 def sparse_gp_guide(*, d_in: int, d_out: int, config: SparseGPConfig) -> jax.Array:
@@ -487,8 +484,7 @@ def _posterior_factors(
     X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
     Kzz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
     Lz = cholesky(Kzz, config.jitter)
-    eye = jnp.broadcast_to(jnp.eye(Lz.shape[-1], dtype=Lz.dtype), Lz.shape)
-    Lz_inv = jax.scipy.linalg.solve_triangular(Lz, eye, lower=True)
+    Lz_inv = triangular_inverse(Lz)
     return Lz, jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
 
 

@@ -23,6 +23,7 @@ __all__ = [
     "solve_lower",
     "solve_upper",
     "strict_lower",
+    "triangular_inverse",
 ]
 
 
@@ -134,9 +135,8 @@ def _tril_half_diag(X: jax.Array) -> jax.Array:
 def _inverse_factor(K: jax.Array) -> jax.Array:
     # one LAPACK call per matrix: jaxlib's batched CPU Cholesky took 12 ms for 29
     # matrices of 100 x 100 where 29 single calls take 1.5 ms
-    eye = jnp.eye(K.shape[-1], dtype=K.dtype)
     flat = K.reshape((-1,) + K.shape[-2:])
-    return jnp.stack([solve_triangular(jnp.linalg.cholesky(k), eye, lower=True)
+    return jnp.stack([triangular_inverse(jnp.linalg.cholesky(k))
                       for k in flat]).reshape(K.shape)
 
 
@@ -165,13 +165,19 @@ def inverse_cholesky(K: jax.Array, jitter: float = 1e-6) -> jax.Array:
     of ``L⁻¹`` (Φ keeps the lower triangle with the diagonal halved). The reverse
     pass of a batched Cholesky and triangular solve is what hangs jaxlib 0.10 on
     CPU (``benchmarks/repro_batched_cholesky_hang.py``); this one has none. Then
-    ``L⁻¹ K_zx`` is a batched matrix product. Jitter as in :func:`cholesky`
-    (traced: used once; concrete: escalated).
+    ``L⁻¹ K_zx`` is a batched matrix product, not a solve with N right-hand sides
+    (a 100 × 500 solve takes 3-4x the time of the product on the 2-core
+    machines). Jitter as in :func:`cholesky` (traced: used once; concrete:
+    escalated).
     """
     if isinstance(K, jax.core.Tracer):
         return _inverse_factor(add_jitter(K, jitter))
-    eye = jnp.broadcast_to(jnp.eye(K.shape[-1], dtype=K.dtype), K.shape)
-    return solve_lower(cholesky(K, jitter), eye)
+    return triangular_inverse(cholesky(K, jitter))
+
+
+def triangular_inverse(L: jax.Array) -> jax.Array:
+    """``L⁻¹ (..., n, n)`` of lower-triangular ``L``: one solve against the identity."""
+    return solve_lower(L, jnp.broadcast_to(jnp.eye(L.shape[-1], dtype=L.dtype), L.shape))
 
 
 def solve_lower(L: jax.Array, B: jax.Array) -> jax.Array:

@@ -72,7 +72,7 @@ Hensman et al. 2013 (SVGP).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
@@ -400,6 +400,17 @@ def _stack_layout(data: Mapping[str, Any], s: int) -> StackLayout:
                                   np.asarray(data[f"output_mask/{s}"]))
 
 
+def _stack_windows(
+    data: Mapping[str, Any], s: int
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Stack s's joints in order: ``(j, windows (N, D^j_in), targets (N, P_j))``,
+    ``j`` the joint's index in the topological order (views of ``data``)."""
+    layout = _stack_layout(data, s)
+    X, Y = np.asarray(data[f"X/{s}"]), np.asarray(data[f"Y/{s}"])
+    for k, j in enumerate(np.asarray(data[f"members/{s}"])):
+        yield int(j), X[k, :, : layout.input_dims[k]], Y[k, :, : layout.output_dims[k]]
+
+
 class SkeletonNARX(SVIArchitecture):
     """One GP-NARX per skeleton joint, coupled to its parent (thesis V1–V4)."""
 
@@ -519,11 +530,9 @@ class SkeletonNARX(SVIArchitecture):
         """Joint j's own windows ``(N, D^j_in)`` and targets ``(N, P_j)`` in ``data``
         (j: its index in the topological order)."""
         for s in range(_n_stacks(data)):
-            members = list(np.asarray(data[f"members/{s}"]))
-            if j in members:
-                k, layout = members.index(j), _stack_layout(data, s)
-                return (np.asarray(data[f"X/{s}"])[k, :, : layout.input_dims[k]],
-                        np.asarray(data[f"Y/{s}"])[k, :, : layout.output_dims[k]])
+            for member, X, Y in _stack_windows(data, s):
+                if member == j:
+                    return X, Y
         raise IndexError(f"no joint {j} in the training data")
 
     @staticmethod
@@ -552,8 +561,7 @@ class SkeletonNARX(SVIArchitecture):
         out: dict[str, np.ndarray] = {}
         for s in range(_n_stacks(data)):
             layers = []
-            for j in np.asarray(data[f"members/{s}"]):
-                X, Y = self.joint_windows(data, int(j))
+            for _, X, Y in _stack_windows(data, s):
                 init = _NARX.init_params({"X": X, "Y": Y}, jc, seed)
                 layers.append({k.removeprefix("f/"): v for k, v in init.items()})
             out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f",
