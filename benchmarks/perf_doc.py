@@ -18,6 +18,7 @@ from perf_svi import (  # noqa: E402
     PROFILE_ROUNDS,
     PROFILE_STEPS,
     SCHEDULER_FIX,
+    _fmt_table,
     allocator_table,
     floor_flops,
     step_table,
@@ -127,23 +128,168 @@ def _loss_agreement(rows: list[dict]) -> str:
     return f"{worst:.1e} relative" if worst > 0 else "every digit"
 
 
-def _profile_cross_check(report: dict) -> str:
-    """The same ratios from the compile-options table, measured minutes apart."""
-    rows = {r["label"]: r["profiles"] for r in report.get("compile_profiles", {}).get("rows", [])}
-    ref = rows.pop("gp_narx (B = 500 windows)", None)
-    rows = {k: v for k, v in rows.items() if not k.startswith("gp_narx")}
-    if ref is None or not rows:
-        return ""
-    ratios = ", ".join(
-        f"{label} {p['balanced']['ms_step'] / ref['balanced']['ms_step']:.2f}"
-        for label, p in rows.items()
+def _part_gemm_rate(report: dict, part: str) -> float | None:
+    """The f64 GEMM rate (GFLOP/s, 1024^3) of the run that last measured ``part``:
+    its ``--update`` entry's, else the matmul ceiling's median."""
+    ups = report.get("updated") or []
+    ups = [ups] if isinstance(ups, dict) else ups
+    for up in reversed(ups):
+        if part in up.get("parts", ()) and up.get("gemm_f64_1024"):
+            return float(up["gemm_f64_1024"])
+    ceiling = report.get("ceiling", {}).get("f64", {}).get("1024^3", {})
+    return ceiling.get("median_gflops")
+
+
+#: the latent rows judged against the 2x target (the ``window`` kind is reported
+#: beside them, see :func:`_latent_targets`)
+_JUDGED = ("latent_rgp 4.2a (control)", "latent_rgp 4.2a (gru)", "latent_rgp 4.2b (gru)",
+           "gp_ssm D_x=64")
+
+
+def _history_section(report: dict) -> list[str]:
+    """Every recorded run's headline numbers (``history``, see ``phase_record`` in
+    ``perf_svi.py``) with the machine's GEMM rate at its start and end, and how
+    many runs met each target."""
+    hist = report.get("history") or []
+    if not hist:
+        return []
+
+    def rate(h: dict) -> str:
+        a, b = h.get("gemm_f64_1024_start"), h.get("gemm_f64_1024")
+        fa = f"{a:.1f}" if a else "—"
+        return f"{fa} → {b:.1f}" if b else fa
+
+    def ms(h: dict, prec: str) -> str:
+        r = h.get("steps", {}).get(prec)
+        return f"{r['median_ms']:.1f} ({r['best_ms']:.1f})" if r else "—"
+
+    rows, lat_runs, step_runs, roll_runs = [], [], [], []
+    for h in hist:
+        lat = h.get("latent", {})
+        if lat:
+            judged = max(lat[k]["x_narx"] for k in _JUDGED if k in lat)
+            slow = max(v["compile_s"] for v in lat.values())
+            lat_runs.append((judged <= 2, slow <= 5))
+        st = h.get("steps", {})
+        if "f64" in st and "f32" in st:
+            step_runs.append((st["f64"]["median_ms"] <= 30, st["f32"]["median_ms"] <= 15))
+        roll = h.get("rollout")
+        if roll:
+            roll_runs.append((roll["median_s"] <= 0.5,))
+        narx = lat.get("gp_narx (B = 500 windows)")
+        x = " / ".join(f"{lat[k]['x_narx']:.2f}" if k in lat else "—"
+                       for k in (*_JUDGED, "latent_rgp 4.2a (window)"))
+        rows.append([
+            h["date"], h["commit"], rate(h),
+            f"{narx['ms_step']:.1f}" if narx else "—",
+            x if lat else "—",
+            f"{max(v['compile_s'] for v in lat.values()):.1f}" if lat else "—",
+            ms(h, "f64"), ms(h, "f32"),
+            f"{roll['median_s']:.3f} ({roll['best_s']:.3f})" if roll else "—",
+        ])
+    head = ["run (UTC)", "commit", "f64 GEMM 1024^3 GFLOP/s, start → end",
+            "GP-NARX B = 500 ms", "x NARX: 4.2a control / 4.2a gru / 4.2b gru / GP-SSM "
+            "(4.2a window)", "slowest first-step compile s",
+            "mocap f64 ms (best)", "mocap f32 ms (best)", "rollout s (best)"]
+
+    def count(runs: list, i: int) -> str:
+        return f"{sum(r[i] for r in runs)} of {len(runs)}"
+
+    rates = [r for h in hist for r in (h.get("gemm_f64_1024_start"), h.get("gemm_f64_1024"))
+             if r]
+    return [
+        "## Runs across machine phases",
+        "",
+        "The shared machines run in fast and slow phases: over these runs the f64 GEMM "
+        f"rate at 1024^3 read {min(rates):.0f}–{max(rates):.0f} GFLOP/s, and the "
+        "ratios move with it too. Every run of `perf_svi.py` that measures the "
+        "`latent` or `steps` part appends its headline numbers to the results' "
+        "`history` (the GEMM rate is measured before the run, or taken from its "
+        "matmul-ceiling part, and after it; `+` marks a commit with uncommitted "
+        "changes; rows without a start rate were recorded before `history` existed, "
+        "at the time their results were committed); the other tables on this page "
+        "show the latest run of each part.",
+        "",
+        _fmt_table(head, rows),
+        "",
+        f"Targets met, run by run: latent ≤ 2x NARX (the judged rows) in "
+        f"{count(lat_runs, 0)} runs, first-step compile ≤ 5 s in {count(lat_runs, 1)}; "
+        f"mocap f64 ≤ 30 ms in {count(step_runs, 0)}, f32 ≤ 15 ms in "
+        f"{count(step_runs, 1)}; rollout ≤ 0.5 s in {count(roll_runs, 0)}.",
+        "",
+    ]
+
+
+def _aot_compiles(report: dict) -> tuple[str, float]:
+    """The XLA compiles of the latent and GP-SSM steps in the compile-anatomy and
+    compile-options tables (the same programs, timed in other minutes): a sentence
+    and the slowest (NaN without those tables)."""
+    times = [r["step"]["compile_s"] for r in report.get("compile_anatomy", {}).get("rows", [])
+             if r["label"].startswith(("latent", "gp_ssm"))]
+    times += [r["profiles"]["balanced"]["compile_s"]
+              for r in report.get("compile_profiles", {}).get("rows", [])
+              if r["label"].startswith(("latent", "gp_ssm")) and "balanced" in r["profiles"]]
+    if not times:
+        return "", float("nan")
+    text = (f" The same steps' XLA compiles in the compile-anatomy and compile-options "
+            f"tables below (`balanced`, timed in other minutes of the run) take "
+            f"{min(times):.1f}–{max(times):.1f} s")
+    if max(times) <= 5.0:
+        return text + ", also within 5 s.", max(times)
+    return text + (": compile time is not a ratio, and on the shared machines it moves "
+                   "with their speed, so the 5 s target holds in their fast phases "
+                   "and is exceeded in slow ones."), max(times)
+
+
+def _latent_targets(report: dict) -> str:
+    """The ≤ 2x NARX and ≤ 5 s judgements of the latent table.
+
+    The thesis's recognition (``control``), the default (``gru``), Fig. 4.2b and
+    GP-SSM are judged; the ``window`` kind is reported beside them with the work its
+    feature columns add (computed from the sizes and this run's GEMM rate).
+    """
+    from rgp_zoo.models.recognition import RecognitionConfig  # noqa: PLC0415
+
+    lat = report["latent"]
+    rows = {r["label"]: r for r in lat["rows"]}
+    narx = rows.get("gp_narx (B = 500 windows)")
+    judged = {k: r for k, r in rows.items() if k in _JUDGED}
+    worst = max((r["x_narx"] for r in judged.values()), default=float("nan"))
+    slow = max((r["compile_s"] for r in rows.values()), default=float("nan"))
+    aot_text, aot_slow = _aot_compiles(report)
+    if slow <= 5 and aot_slow > 5:
+        compile_status = "met here; **not met** by the later compiles below"
+    else:
+        compile_status = _target(slow <= 5)
+    text = (
+        "Target ≤ 2x NARX, judged on the thesis's recognition (`control`: the MLP on "
+        "[h̄, ū]), the default (`gru`), Fig. 4.2b and GP-SSM: worst "
+        f"{worst:.2f}x ({_target(worst <= 2)}); compile ≤ 5 s: slowest first step "
+        f"{slow:.1f} s ({compile_status})" + _cached_first_step(report) + "."
+        + aot_text
     )
-    return (" The compile-options table below times the same steps again, minutes "
-            f"later in the same run (`balanced`, x NARX from its medians): {ratios}. "
-            "The ratio moves with the state of the shared machine between the two "
-            "measurements (a likely cause, not verified: the latent steps' hundreds of "
-            "small kernels suffer more from a busy neighbour than GP-NARX's few large "
-            "products), so read both.")
+    window = rows.get("latent_rgp 4.2a (window)")
+    control = rows.get("latent_rgp 4.2a (control)")
+    rate = _part_gemm_rate(report, "latent")
+    if window and control and narx and rate:
+        sz = lat.get("sizes", {})
+        rec = RecognitionConfig(kind="window")
+        width = rec.window * (sz["d_y"] + 1)
+        # the first layer's product with the features and its weight gradient
+        flop = 2 * 2 * sz["b"] * sz["t_sub"] * width * rec.hidden[0]
+        ms = 1000.0 * flop / (rate * 1e9)
+        extra = ms / narx["ms_step"]
+        text += (
+            f" The `window` kind (an option: neither the thesis's nor the default) "
+            f"reads {window['x_narx']:.2f}x: its first layer also multiplies the "
+            f"W·(D_y + 1) = {width} feature columns of every step, {flop / 1e9:.2f} "
+            f"GFLOP more per step than `control` (the product and its weight "
+            f"gradient; the features need no gradient), {ms:.1f} ms at this run's "
+            f"f64 GEMM rate of {rate:.1f} GFLOP/s, {extra:.2f}x the GP-NARX step: "
+            f"`control`'s {control['x_narx']:.2f}x plus that is "
+            f"{control['x_narx'] + extra:.2f}x."
+        )
+    return text
 
 
 def _cached_first_step(report: dict) -> str:
@@ -301,6 +447,8 @@ def render(report: dict) -> str:
             "measured matmul rate (see `floor_flops` for what is counted).",
             "",
         ]
+
+    lines += _history_section(report)
 
     alloc = report.get("allocator")
     if isinstance(alloc, dict) and alloc.get("rows"):
@@ -472,11 +620,6 @@ def render(report: dict) -> str:
         from perf_latent import latent_table  # noqa: PLC0415
 
         sz = lat.get("sizes", {})
-        narx = max(
-            (r["x_narx"] for r in lat["rows"] if r["label"].startswith(("latent", "gp_ssm"))),
-            default=float("nan"),
-        )
-        slow = max((r["compile_s"] for r in lat["rows"]), default=float("nan"))
         lines += [
             "## Latent RGP and GP-SSM",
             "",
@@ -493,9 +636,7 @@ def render(report: dict) -> str:
             "",
             latent_table(lat["rows"]),
             "",
-            f"Target ≤ 2x NARX: worst {narx:.2f}x ({_target(narx <= 2)}); compile "
-            f"≤ 5 s: slowest {slow:.1f} s ({_target(slow <= 5)})" + _cached_first_step(report)
-            + "." + _profile_cross_check(report),
+            _latent_targets(report),
             "",
         ]
 

@@ -445,6 +445,38 @@ def _gemm_rate() -> float | None:
     return r["1024^3"]["median_gflops"] if isinstance(r, dict) else None
 
 
+#: the parts whose headline numbers :func:`phase_record` keeps for every run
+RECORDED_PARTS = ("latent", "steps", "rollout")
+
+
+def phase_record(
+    report: dict, parts: set[str], gemm: tuple[float | None, float | None], commit: str
+) -> dict:
+    """The headline numbers of one run's ``latent``, ``steps`` and ``rollout``
+    parts, kept in the results' ``history``: the shared machines run in fast and
+    slow phases (the f64 GEMM rate moves by 2x within an hour), and a target that
+    holds in one phase can fail in the next, so the page shows every recorded run
+    beside its GEMM rates ``gemm`` (GFLOP/s at 1024^3, f64, median) at the start
+    and the end of the run.
+    """
+    rec: dict = {"commit": commit, "date": time.strftime("%Y-%m-%d %H:%M"),
+                 "gemm_f64_1024_start": gemm[0], "gemm_f64_1024": gemm[1],
+                 "load_start": report.get("load_start")}
+    if "latent" in parts and report.get("latent", {}).get("rows"):
+        rec["latent"] = {r["label"]: {"ms_step": r["ms_step"], "x_narx": r["x_narx"],
+                                      "compile_s": r["compile_s"]}
+                         for r in report["latent"]["rows"]}
+    if "steps" in parts and isinstance(report.get("steps"), list):
+        rec["steps"] = {r["precision"]: {"median_ms": r["median_ms"], "best_ms": r["best_ms"]}
+                        for r in report["steps"]
+                        if (r["d_in"], r["m"], r["b"]) == MOCAP
+                        and r["estimator"] == "analytic" and "median_ms" in r}
+    if "rollout" in parts and "median_s" in report.get("rollout", {}):
+        rec["rollout"] = {"median_s": report["rollout"]["median_s"],
+                          "best_s": report["rollout"]["best_s"]}
+    return rec
+
+
 def work_steps(task: dict) -> list[dict]:
     """rgp_zoo's step vs the plain step for each config (one precision)."""
     import jax
@@ -1414,6 +1446,8 @@ def main(argv: list[str] | None = None) -> int:
         "threads": threads,
         "load_start": load_average(),
     }
+    # the machine's speed as the run starts (phase_record; the end's is measured too)
+    gemm_start = _gemm_rate() if set(RECORDED_PARTS) - skip else None
     print(
         f"machine: {report['machine']}\nthreads: {threads}\nload: "
         f"{report['load_start']}",
@@ -1654,10 +1688,17 @@ def main(argv: list[str] | None = None) -> int:
     report["load_end"] = load_average()
     report["wall_s"] = time.perf_counter() - t_start
     print(f"\ntotal {report['wall_s']:.0f} s; load at end {report['load_end']}")
+    measured = set(PARTS) - skip
+    gemm, commit = _gemm_rate(), _commit()
+    # every run's headline numbers stay in the results (phase_record)
+    history = json.loads(RESULTS.read_text()).get("history", []) if RESULTS.exists() else []
+    if measured & set(RECORDED_PARTS):
+        history = history + [phase_record(report, measured, (gemm_start, gemm), commit)]
+    report["history"] = history
     if args.update:
         # re-measure only the named parts; keep the rest of the committed results
         old_report = json.loads(RESULTS.read_text())
-        measured = set(PARTS) - skip
+        old_report["history"] = history
         for part in measured:
             if part in report:
                 old_report[part] = report[part]
@@ -1671,8 +1712,8 @@ def main(argv: list[str] | None = None) -> int:
             "load_end": report["load_end"],
             # the shared machines' speed drifts by up to 2x over days: the GEMM
             # rate of this run, to set against the ceiling table's
-            "gemm_f64_1024": _gemm_rate(),
-            "commit": _commit(),
+            "gemm_f64_1024": gemm,
+            "commit": commit,
         }
         for up in updates:
             up["parts"] = [x for x in up["parts"] if x not in measured]
