@@ -203,7 +203,7 @@ def _history_section(report: dict) -> list[str]:
         "The shared machines run in fast and slow phases: over these runs the f64 GEMM "
         f"rate at 1024^3 read {min(rates):.0f}–{max(rates):.0f} GFLOP/s, and the "
         "ratios move with it too. Every run of `perf_svi.py` that measures the "
-        "`latent` or `steps` part appends its headline numbers to the results' "
+        "`latent`, `steps` or `rollout` part appends its headline numbers to the results' "
         "`history` (the GEMM rate is measured before the run, or taken from its "
         "matmul-ceiling part, and after it; `+` marks a commit with uncommitted "
         "changes; rows without a start rate were recorded before `history` existed, "
@@ -232,7 +232,7 @@ def _aot_compiles(report: dict) -> tuple[str, float]:
     if not times:
         return "", float("nan")
     text = (f" The same steps' XLA compiles in the compile-anatomy and compile-options "
-            f"tables below (`balanced`, timed in other minutes of the run) take "
+            f"tables below (`balanced`, timed in other minutes) take "
             f"{min(times):.1f}–{max(times):.1f} s")
     if max(times) <= 5.0:
         return text + ", also within 5 s.", max(times)
@@ -258,7 +258,7 @@ def _latent_targets(report: dict) -> str:
     slow = max((r["compile_s"] for r in rows.values()), default=float("nan"))
     aot_text, aot_slow = _aot_compiles(report)
     if slow <= 5 and aot_slow > 5:
-        compile_status = "met here; **not met** by the later compiles below"
+        compile_status = "met here; **not met** by the compiles below"
     else:
         compile_status = _target(slow <= 5)
     text = (
