@@ -24,6 +24,8 @@ from perf_svi import (  # noqa: E402
     step_table,
 )
 
+from perf_latent import NARX_LABEL  # noqa: E402
+
 from rgp_zoo.infer.packing import PACK_MAX_SIZE  # noqa: E402
 
 #: the packing limit as the page writes it ("64 Ki")
@@ -142,8 +144,8 @@ def _part_gemm_rate(report: dict, part: str) -> float | None:
 
 #: the latent rows judged against the 2x target (the ``window`` kind is reported
 #: beside them, see :func:`_latent_targets`)
-_JUDGED = ("latent_rgp 4.2a (control)", "latent_rgp 4.2a (gru)", "latent_rgp 4.2b (gru)",
-           "gp_ssm D_x=64")
+_CONTROL, _WINDOW = "latent_rgp 4.2a (control)", "latent_rgp 4.2a (window)"
+_JUDGED = (_CONTROL, "latent_rgp 4.2a (gru)", "latent_rgp 4.2b (gru)", "gp_ssm D_x=64")
 
 
 def _history_section(report: dict) -> list[str]:
@@ -166,9 +168,9 @@ def _history_section(report: dict) -> list[str]:
     rows, lat_runs, step_runs, roll_runs = [], [], [], []
     for h in hist:
         lat = h.get("latent", {})
+        slow = max((v["compile_s"] for v in lat.values()), default=None)
         if lat:
             judged = max(lat[k]["x_narx"] for k in _JUDGED if k in lat)
-            slow = max(v["compile_s"] for v in lat.values())
             lat_runs.append((judged <= 2, slow <= 5))
         st = h.get("steps", {})
         if "f64" in st and "f32" in st:
@@ -176,14 +178,14 @@ def _history_section(report: dict) -> list[str]:
         roll = h.get("rollout")
         if roll:
             roll_runs.append((roll["median_s"] <= 0.5,))
-        narx = lat.get("gp_narx (B = 500 windows)")
+        narx = lat.get(NARX_LABEL)
         x = " / ".join(f"{lat[k]['x_narx']:.2f}" if k in lat else "—"
-                       for k in (*_JUDGED, "latent_rgp 4.2a (window)"))
+                       for k in (*_JUDGED, _WINDOW))
         rows.append([
             h["date"], h["commit"], rate(h),
             f"{narx['ms_step']:.1f}" if narx else "—",
             x if lat else "—",
-            f"{max(v['compile_s'] for v in lat.values()):.1f}" if lat else "—",
+            f"{slow:.1f}" if lat else "—",
             ms(h, "f64"), ms(h, "f32"),
             f"{roll['median_s']:.3f} ({roll['best_s']:.3f})" if roll else "—",
         ])
@@ -252,7 +254,7 @@ def _latent_targets(report: dict) -> str:
 
     lat = report["latent"]
     rows = {r["label"]: r for r in lat["rows"]}
-    narx = rows.get("gp_narx (B = 500 windows)")
+    narx = rows.get(NARX_LABEL)
     judged = {k: r for k, r in rows.items() if k in _JUDGED}
     worst = max((r["x_narx"] for r in judged.values()), default=float("nan"))
     slow = max((r["compile_s"] for r in rows.values()), default=float("nan"))
@@ -268,8 +270,7 @@ def _latent_targets(report: dict) -> str:
         f"{slow:.1f} s ({compile_status})" + _cached_first_step(report) + "."
         + aot_text
     )
-    window = rows.get("latent_rgp 4.2a (window)")
-    control = rows.get("latent_rgp 4.2a (control)")
+    window, control = rows.get(_WINDOW), rows.get(_CONTROL)
     rate = _part_gemm_rate(report, "latent")
     if window and control and narx and rate:
         sz = lat.get("sizes", {})

@@ -1689,15 +1689,18 @@ def main(argv: list[str] | None = None) -> int:
     report["wall_s"] = time.perf_counter() - t_start
     print(f"\ntotal {report['wall_s']:.0f} s; load at end {report['load_end']}")
     measured = set(PARTS) - skip
-    gemm, commit = _gemm_rate(), _commit()
+    recorded = bool(measured & set(RECORDED_PARTS))
+    gemm = _gemm_rate() if recorded or args.update else None
+    commit = _commit()
+    previous = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     # every run's headline numbers stay in the results (phase_record)
-    history = json.loads(RESULTS.read_text()).get("history", []) if RESULTS.exists() else []
-    if measured & set(RECORDED_PARTS):
+    history = previous.get("history", [])
+    if recorded:
         history = history + [phase_record(report, measured, (gemm_start, gemm), commit)]
     report["history"] = history
     if args.update:
         # re-measure only the named parts; keep the rest of the committed results
-        old_report = json.loads(RESULTS.read_text())
+        old_report = previous
         old_report["history"] = history
         for part in measured:
             if part in report:

@@ -70,8 +70,8 @@ class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
     unconstrained layout (``(..., n(n+1)/2)``: the ``n(n−1)/2`` entries below the
     diagonal row by row, then the ``n`` diagonal entries before the softplus),
     placed and read back by gathers (:func:`~rgp_zoo.gp.linalg.place_strict_lower`,
-    :func:`~rgp_zoo.gp.linalg.strict_lower`, :func:`~rgp_zoo.gp.linalg.diagonal`), so that neither direction nor their
-    reverse passes scatter.
+    :func:`~rgp_zoo.gp.linalg.strict_lower`, :func:`~rgp_zoo.gp.linalg.diagonal`),
+    so that neither direction nor their reverse passes scatter.
     """
 
     codomain = softplus_tril

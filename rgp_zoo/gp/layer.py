@@ -293,6 +293,19 @@ def q_u(
     return InducingPosterior(loc, held(factor, 0.0, keep2), held(diag, 1.0, keep))
 
 
+def projected_source(
+    u: jax.Array, d_out: int | tuple[int, ...], config: SparseGPConfig, *,
+    rows: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array | None, jax.Array | None]:
+    """What the projections map, by the estimator: q(u)'s ``(loc, factor, diag)``
+    (``analytic``; declares q's params, as :func:`q_u` with ``d_out`` and ``rows``)
+    or the draw ``(u, None, None)`` (``sampled_u``)."""
+    if config.estimator == "analytic":
+        q = q_u(d_out, config, rows=rows)
+        return q.loc, q.cov_factor, q.cov_diag
+    return u, None, None
+
+
 _SCHEDULER_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 
 
@@ -374,11 +387,7 @@ def sparse_gp_model(
         Lz = cholesky(Kzz, config.jitter)
         prior = inducing_prior(d_out, Lz, config.whiten)
     u = numpyro.sample("u", prior)
-    if config.estimator == "analytic":
-        q = q_u(d_out, config)
-        coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
-    else:
-        coeff, factor, diag = u, None, None
+    coeff, factor, diag = projected_source(u, d_out, config)
     if not by_inverse:
         return conditional(Kzx, kxx, Lz, coeff, factor, diag, whiten=config.whiten,
                            summed_var=summed_var)

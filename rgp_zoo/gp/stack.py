@@ -63,6 +63,7 @@ from rgp_zoo.gp.layer import (
     _inducing_inputs,
     _kernel_hyperparameters_guide,
     _kernel_hyperparameters_model,
+    projected_source,
     q_u,
 )
 from rgp_zoo.gp.linalg import inverse_cholesky
@@ -253,11 +254,7 @@ def stacked_sparse_gp_model(
     kxx = jax.vmap(kernel.diag)(X, variance, lengthscale)
     A = inverse_cholesky(Kzz, config.jitter) @ Kzx  # (G, M, N) = L_z⁻¹ K_zx
     u = numpyro.sample("u", WhitenedInducingPrior((G, P), config.num_inducing, X.dtype))
-    if config.estimator == "analytic":
-        q = q_u((G, P), config, rows=output_mask)
-        coeff, factor, diag = q.loc, q.cov_factor, q.cov_diag
-    else:
-        coeff, factor, diag = u, None, None
+    coeff, factor, diag = projected_source(u, (G, P), config, rows=output_mask)
 
     def moments(a, k, m, f, d):  # noqa: ANN001, ANN202 - one layer, Pk = 1
         return summed_moments(a[None], k[None], m, f, d)
