@@ -1,39 +1,47 @@
 """The evaluation protocol: normalise → fit → free-simulate each test sequence → score.
 
-For a preset with normalisation scheme ``s`` (``per_sequence``, ``global`` or
-``none``) and seed length ``L``:
+:func:`evaluate` fits a preset and hands the fitted model to :func:`score_fitted`,
+which is public: it scores *any* fitted model on given sequences exactly as the
+harness does. For a preset with normalisation scheme ``s`` (``per_sequence``,
+``global``, ``per_class`` or ``none``) and seed length ``L``:
 
-1. **Train.** Each training sequence is normalised under ``s`` (``global`` = the
-   training set's pooled statistics) and the architecture is fitted on the result.
-2. **Honest score (the headline).** Each test sequence is normalised with the
-   *training* statistics (``global`` w.r.t. the training set; unchanged for ``none``),
-   because a forecaster cannot know a test sequence's own mean and std. The model
-   is seeded with its first ``L`` frames and free-simulates ``S`` paths for
-   ``H = min(horizon, T − L)`` steps; the paths are scored in those normalised units
-   by :func:`rgp_zoo.metrics.score_forecast` with the seed frames *excluded*
-   (``mse``, ``rmse``, ``nlpd``, ``crps``, ``coverage``, ``calibration_error``,
-   ``mse_per_step``, ``crps_per_step``).
-3. **Thesis score (for comparability).** The reference thesis normalised each test
-   sequence with its *own* statistics (for ``per_sequence`` presets) and averaged
-   the squared error of the mean path over all frames *including* the ``L`` seed
-   frames (its Table 4.1). ``mse_thesis`` is that number: the test sequence is
-   normalised under ``s`` itself, simulated again (same seed) and scored with the
-   seed frames included. For ``global``/``none`` presets the two normalisations
-   coincide and one simulation serves both.
-
-4. **Foot skate (mocap with a skeleton).** The honest forecast's mean path, in
+1. **Train.** Each training sequence is normalised under ``s`` and the
+   architecture is fitted on the result.
+2. **Simulate (honest).** Each test sequence is mapped into the model's units
+   with *training* statistics only (a forecaster cannot know a test sequence's
+   own mean and std): scheme ``s`` w.r.t. the training set, and for
+   ``per_sequence`` presets the training statistics of the sequence's class
+   (:func:`rgp_zoo.bench.scoring.scoring_normalisers`). A control derived from the
+   outputs themselves (the mocap root delta, ``u`` named ``d_<root channel>``) is
+   recomputed with the same training statistics. The model is seeded with the first
+   ``L`` frames and simulates ``S`` paths for ``H = min(horizon, T − L)`` steps,
+   with a seed drawn from the task seed and the sequence's name
+   (:func:`~rgp_zoo.bench.scoring.sequence_seed`).
+3. **Score, one path for every preset.** The paths are mapped back to original
+   units and scored by :mod:`rgp_zoo.bench.scoring` under the **honest** protocol
+   (training statistics of the sequence's class, simulated frames: ``mse``,
+   ``rmse``, ``nlpd``, ``crps``, ``coverage``, ``calibration_error``, per-step
+   curves) and the **thesis** convention (each test sequence's own statistics,
+   seed frames counted: ``mse_thesis``). For ``per_sequence`` presets the thesis
+   score re-simulates the sequence normalised by its own statistics, as the thesis
+   did (so the model sees the units it was trained in); for the others the honest
+   paths are rescored. Spread-based scores leave out the channels that never move
+   in training (``channels_excluded``).
+4. **Oracle controls.** When the control is derived from the future outputs the
+   honest forecast reads ground truth it could not have (``oracle_control`` = 1 if
+   the forecast depends on it). Every such task is also simulated with the
+   control a forecaster has at test time, the seed window's mean root delta held
+   constant, and scored the same way (``*_autonomous``).
+5. **Foot skate (mocap with a skeleton).** The honest forecast's mean path, in
    original units, after the seed window, through forward kinematics:
-   :func:`rgp_zoo.data.mocap.plausibility.foot_skate` in cm/s (its own lowest foot
-   point as the ground), with the recorded frames' value beside it
-   (``foot_skate_truth``: real capture is not skate-free).
+   :func:`rgp_zoo.data.mocap.plausibility.foot_skate` in cm/s, with the recorded
+   frames' value beside it (``foot_skate_truth``).
 
-Every scalar score is the mean over test sequences (each sequence scored on its
-own); per-step scores are averaged over the sequences that reach that step. The
-per-sequence ``mse``/``mse_thesis``/``foot_skate`` and the sequences' class
-labels (``Sequence.label``) are kept too (the thesis reports per sequence).
+Every scalar score is the mean over test sequences (each scored on its own);
+per-step scores are averaged over the sequences that reach that step. Every metric
+is also kept per sequence, with group (class label) means.
 
-Cost: one ``fit`` plus one or two ``predict`` calls per test sequence; foot skate
-one forward kinematics pass ``O(H·J)`` per test sequence.
+Cost: one ``fit`` plus one to three ``predict`` calls per test sequence.
 """
 
 from __future__ import annotations
@@ -45,10 +53,30 @@ from typing import Any
 
 import numpy as np
 
+from rgp_zoo.bench.scoring import (
+    moving_channels,
+    score_paths,
+    scoring_normalisers,
+    sequence_seed,
+    summarise,
+)
+from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.normalise import Normaliser, fit_normalisers, normalise_batch
-from rgp_zoo.data.sequence import SequenceBatch
+from rgp_zoo.data.sequence import Sequence, SequenceBatch
 
-__all__ = ["ProtocolResult", "evaluate", "forecast_foot_skate", "honest_normaliser"]
+__all__ = [
+    "ProtocolResult",
+    "autonomous_control",
+    "evaluate",
+    "forecast_foot_skate",
+    "honest_normaliser",
+    "is_derived_control",
+    "score_fitted",
+]
+
+# scores computed under each convention and kept per sequence
+_SCALARS = ("mse", "rmse", "nlpd", "crps", "calibration_error")
+_AUTONOMOUS = ("mse", "nlpd", "crps", "calibration_error")
 
 
 @dataclasses.dataclass
@@ -56,15 +84,20 @@ class ProtocolResult:
     """What one (preset, dataset, seed) evaluation produced.
 
     Attributes:
-        metrics: scalar scores (``coverage`` is a list over ``levels``).
+        metrics: scalar scores, means over test sequences (``coverage`` and
+            ``coverage_autonomous`` are lists over ``levels``).
         per_step: ``mse``/``crps`` per horizon step, ``(H_max,)`` lists (NaN past
             a sequence's end).
-        per_sequence: names, labels (``""`` for none) and ``mse``/``mse_thesis``/
-            ``foot_skate`` per test sequence.
+        per_sequence: names, labels (``""`` for none) and every metric per test
+            sequence (``coverage``: one list over levels per sequence).
+        groups: class label → metric means over that class's sequences.
+        normalisers: per test sequence, the honest and thesis normalisers used
+            (``{"honest": Normaliser, "thesis": Normaliser}``).
         elbo_trace: ELBO per observation per logged step.
         fit_seconds, compile_seconds, predict_seconds: timings.
         samples: test-sequence name → (paths ``(S, T, D)``, truth ``(T, D)``) in
             original units, for the ArviZ posterior-predictive file.
+        samples_normalised: the same in honest units.
         deterministic: the forecasts carry no spread.
     """
 
@@ -77,36 +110,86 @@ class ProtocolResult:
     predict_seconds: float
     samples: dict[str, tuple[np.ndarray, np.ndarray]]
     deterministic: bool
+    groups: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    normalisers: list[dict[str, Normaliser]] = dataclasses.field(default_factory=list)
+    samples_normalised: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
 
 
 def honest_normaliser(
     train: SequenceBatch, scheme: str, normalise_u: bool
 ) -> Normaliser:
-    """Training-set statistics (identity for ``none``): what a forecaster may know."""
+    """Pooled training-set statistics (identity for ``none``).
+
+    Kept for scripts that normalise a whole training set at once; the protocol
+    itself uses :func:`model_normalisers` (per class where labelled).
+    """
     if scheme == "none":
         return Normaliser.identity(train.D_y, train.D_u)
     return Normaliser.fit(list(train), normalise_u=normalise_u)
 
 
-def _as_dict(scores: Any) -> dict[str, Any]:
-    if isinstance(scores, dict):
-        return scores
-    if dataclasses.is_dataclass(scores):
-        return {f.name: getattr(scores, f.name) for f in dataclasses.fields(scores)}
-    return dict(vars(scores))
+def model_normalisers(
+    train: SequenceBatch, test: SequenceBatch, scheme: str, normalise_u: bool
+) -> list[Normaliser]:
+    """Per test sequence, the map into the model's units from training data only.
 
-
-def _coverage(scores: dict[str, Any], levels: tuple[float, ...]) -> list[float]:
-    """Coverage per level from ``score_forecast`` output."""
-    cov = scores.get("coverage")
+    ``global``/``per_class``/``none``: the preset's own scheme w.r.t. the training
+    set. ``per_sequence`` (whose test statistics a forecaster cannot know): the
+    honest scoring statistics (training statistics of the sequence's class), with
+    the controls' training statistics when ``normalise_u``.
+    """
+    if scheme != "per_sequence":
+        return fit_normalisers(test, scheme, reference=train, normalise_u=normalise_u)
     out = []
-    for lv in levels:
-        val = float("nan")
-        if isinstance(cov, dict):
-            for k, v in cov.items():
-                if abs(float(k) - lv) < 1e-9:
-                    val = float(v)
-        out.append(val)
+    for norm, seq in zip(scoring_normalisers(train, test, "honest"), test, strict=True):
+        if normalise_u and seq.has_control:
+            ref = [s for s in train if s.label == seq.label] or list(train)
+            u_stats = Normaliser.fit(ref, normalise_u=True)
+            norm = dataclasses.replace(norm, u_mean=u_stats.u_mean, u_std=u_stats.u_std)
+        out.append(norm)
+    return out
+
+
+def is_derived_control(seq: Sequence) -> bool:
+    """Whether ``seq.u`` is the root delta of its own outputs (thesis eq. 4.2).
+
+    Such a control is computed from the future outputs: a forecast that reads it
+    reads ground truth. It is recognised by its channel names, ``d_<y name>`` of
+    the root channels (:func:`rgp_zoo.data.mocap.control.root_delta_names`).
+    """
+    from rgp_zoo.data.mocap.channels import ROOT_CHANNELS
+    from rgp_zoo.data.mocap.control import root_delta_names
+
+    if seq.u is None or len(seq.y_names) <= max(ROOT_CHANNELS):
+        return False
+    return tuple(seq.u_names) == root_delta_names(seq.y_names)
+
+
+def _training_stat_control(seq: Sequence, norm: Normaliser) -> Sequence:
+    """The root-delta control recomputed with training statistics ``norm``."""
+    from rgp_zoo.data.mocap.control import root_delta_control
+
+    return seq.with_arrays(seq.y, root_delta_control(seq.y, normaliser=norm))
+
+
+def autonomous_control(u: np.ndarray, seed_length: int) -> np.ndarray:
+    """The control a forecaster has at test time: the seed window's mean step.
+
+    Args:
+        u: ``(T, D_u)`` root-delta control (row 0 is zero by construction).
+        seed_length: ``L``; rows ``1 … L−1`` are known.
+
+    Returns:
+        ``(T, D_u)``: the first ``L`` rows of ``u``, then their mean (over rows
+        ``1 … L−1``) held constant.
+    """
+    u = np.asarray(u, dtype=float)
+    known = u[1:seed_length] if seed_length > 1 else u[:seed_length]
+    held = known.mean(axis=0) if known.size else np.zeros(u.shape[1])
+    out = u.copy()
+    out[seed_length:] = held
     return out
 
 
@@ -136,10 +219,26 @@ def forecast_foot_skate(
 
 def _finite_or_nan(x: Any) -> float:
     try:
-        v = float(x)
+        return float(x)
     except (TypeError, ValueError):
         return float("nan")
-    return v
+
+
+def _mean(v: list[float]) -> float:
+    arr = np.asarray(v, dtype=float)
+    return float(np.mean(arr)) if arr.size else float("nan")
+
+
+def _per_step_mean(arrs: list[np.ndarray]) -> list[float]:
+    h_max = max(len(a) for a in arrs)
+    padded = np.full((len(arrs), h_max), np.nan)
+    for j, a in enumerate(arrs):
+        padded[j, : len(a)] = a
+    mean = np.full(h_max, np.nan)
+    col_ok = ~np.all(np.isnan(padded), axis=0)
+    with np.errstate(all="ignore"):
+        mean[col_ok] = np.nanmean(padded[:, col_ok], axis=0)
+    return mean.tolist()
 
 
 def evaluate(
@@ -153,10 +252,9 @@ def evaluate(
     num_paths: int,
     horizon: int | None,
     levels: tuple[float, ...],
-    score_fn: Any = None,
     skeleton: Any = None,
 ) -> ProtocolResult:
-    """Run the protocol for one task (see the module docstring).
+    """Fit one task and score it (see the module docstring).
 
     Args:
         architecture: registry entry.
@@ -164,105 +262,188 @@ def evaluate(
         train: the training split, original units.
         test: the test split, original units.
         train_config: the (budgeted) :class:`~rgp_zoo.infer.config.TrainConfig`.
-        seed: the task seed (fit uses it; sequence ``i`` is simulated with
-            ``seed + 1 + i``).
+        seed: the task seed (the fit uses it; each test sequence is simulated
+            with :func:`~rgp_zoo.bench.scoring.sequence_seed`).
         num_paths: S.
         horizon: cap on simulated steps (``None``: to the end).
         levels: coverage levels.
-        score_fn: defaults to :func:`rgp_zoo.metrics.score_forecast`.
         skeleton: the dataset's skeleton (mocap): adds ``foot_skate`` and
             ``foot_skate_truth``; ``None``: both NaN.
 
     Raises:
         Whatever fitting or prediction raises (the runner records it).
     """
-    if score_fn is None:
-        from rgp_zoo.metrics import score_forecast as score_fn
     proto = preset.protocol
-    scheme, L = proto.normalisation, proto.seed_length
     config = preset.build_config(architecture)
-
     train_n = normalise_batch(
-        train, fit_normalisers(train, scheme, normalise_u=proto.normalise_u)
+        train,
+        fit_normalisers(train, proto.normalisation, normalise_u=proto.normalise_u),
     )
     t0 = time.perf_counter()
     fitted = architecture.fit(train_n, config, train_config, seed=seed)
     fit_wall = time.perf_counter() - t0
-
-    honest = honest_normaliser(train, scheme, proto.normalise_u)
-    thesis_norms = fit_normalisers(
-        test, scheme, reference=train, normalise_u=proto.normalise_u
+    result = score_fitted(
+        architecture,
+        fitted,
+        preset,
+        train,
+        test,
+        seed=seed,
+        num_paths=num_paths,
+        horizon=horizon,
+        levels=levels,
+        skeleton=skeleton,
     )
-    same_units = scheme != "per_sequence"
+    if not fitted.fit_seconds:
+        result.fit_seconds = fit_wall
+    return result
 
-    scalars: dict[str, list[float]] = {
-        k: []
-        for k in ("mse", "mse_thesis", "rmse", "nlpd", "crps", "calibration_error")
-    }
-    coverage: list[list[float]] = []
+
+def score_fitted(
+    architecture: Any,
+    fitted: Any,
+    preset: Any,
+    train: SequenceBatch,
+    test: SequenceBatch,
+    *,
+    seed: int,
+    num_paths: int,
+    horizon: int | None,
+    levels: tuple[float, ...],
+    skeleton: Any = None,
+) -> ProtocolResult:
+    """Score an already fitted model on ``test`` with the harness's protocol.
+
+    The fitted model must have been trained on ``train`` normalised under the
+    preset's scheme (as :func:`evaluate` does); ``train`` supplies every statistic
+    the scores use, so any sequences with the training set's channels can be
+    scored (other subjects, other trials).
+
+    Args:
+        architecture: registry entry of ``fitted``.
+        fitted: a :class:`~rgp_zoo.models.base.FittedModel`.
+        preset: the preset it was fitted with (protocol: scheme, seed length).
+        train: the training split in original units.
+        test: the sequences to score, original units.
+        seed: the task seed; sequence draws use
+            :func:`~rgp_zoo.bench.scoring.sequence_seed` (independent of order).
+        num_paths: S.
+        horizon: cap on simulated steps (``None``: to the end).
+        levels: coverage levels.
+        skeleton: the dataset's skeleton (mocap foot skate) or ``None``.
+
+    Returns:
+        A :class:`ProtocolResult` (timings of the fit taken from ``fitted``).
+
+    Raises:
+        WindowError: a test sequence no longer than the seed window.
+    """
+    proto = preset.protocol
+    scheme, L = proto.normalisation, proto.seed_length
+    moving = moving_channels(train)
+    honest_units = scoring_normalisers(train, test, "honest")
+    thesis_units = scoring_normalisers(train, test, "thesis")
+    model_units = model_normalisers(train, test, scheme, proto.normalise_u)
+
+    seq_scores: dict[str, list[Any]] = {k: [] for k in _SCALARS + ("mse_thesis",)}
+    seq_scores["coverage"] = []
+    auto: dict[str, list[Any]] = {k: [] for k in _AUTONOMOUS + ("coverage",)}
+    oracle: list[bool] = []
     steps: dict[str, list[np.ndarray]] = {"mse": [], "crps": []}
-    names: list[str] = []
-    labels: list[str] = []
     skate: dict[str, list[float]] = {"foot_skate": [], "foot_skate_truth": []}
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    samples_n: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     deterministic = False
     t_pred = 0.0
+
+    def simulate(
+        seq_in: Sequence, norm: Normaliser, kw: dict
+    ) -> tuple[Any, np.ndarray]:
+        nonlocal t_pred, deterministic
+        t1 = time.perf_counter()
+        pred = architecture.predict(fitted, norm.transform(seq_in), **kw)
+        t_pred += time.perf_counter() - t1
+        deterministic = deterministic or bool(pred.deterministic)
+        return pred, norm.inverse_y(np.asarray(pred.samples, dtype=np.float64))
+
     for i, seq in enumerate(test):
         H = seq.T - L if horizon is None else min(horizon, seq.T - L)
         if H < 1:
-            from rgp_zoo.data.errors import WindowError
-
             raise WindowError(
                 f"test sequence {seq.name!r} has T={seq.T} steps, not more than the "
                 f"seed window {L}: nothing to forecast"
             )
-        kw = dict(seed_length=L, horizon=H, num_paths=num_paths, seed=seed + 1 + i)
-        seq_h = honest.transform(seq)
-        t1 = time.perf_counter()
-        pred = architecture.predict(fitted, seq_h, **kw)
-        t_pred += time.perf_counter() - t1
-        deterministic = deterministic or bool(pred.deterministic)
-        truth = seq_h.y[: L + H]
-        sc = _as_dict(
-            score_fn(
-                pred.samples,
-                truth,
-                L,
-                levels=levels,
-                deterministic=bool(pred.deterministic),
-            )
+        kw = dict(
+            seed_length=L,
+            horizon=H,
+            num_paths=num_paths,
+            seed=sequence_seed(seed, seq.name),
         )
-        if same_units:
-            mse_thesis = _finite_or_nan(sc["mse_thesis"])
+        derived = is_derived_control(seq)
+        seq_h = _training_stat_control(seq, honest_units[i]) if derived else seq
+        pred, paths = simulate(seq_h, model_units[i], kw)
+        truth = np.asarray(seq.y[: L + H], dtype=np.float64)
+        det = bool(pred.deterministic)
+        sc = score_paths(
+            paths,
+            truth,
+            L,
+            honest_units[i],
+            moving=moving,
+            levels=levels,
+            deterministic=det,
+        )
+        if scheme == "per_sequence":  # the thesis re-simulated in its own units
+            _, paths_t = simulate(seq, thesis_units[i], kw)
         else:
-            seq_t = thesis_norms[i].transform(seq)
-            t1 = time.perf_counter()
-            pred_t = architecture.predict(fitted, seq_t, **kw)
-            t_pred += time.perf_counter() - t1
-            sc_t = _as_dict(
-                score_fn(
-                    pred_t.samples,
-                    seq_t.y[: L + H],
-                    L,
-                    levels=levels,
-                    deterministic=bool(pred_t.deterministic),
-                )
+            paths_t = paths
+        sc_t = score_paths(
+            paths_t,
+            truth,
+            L,
+            thesis_units[i],
+            moving=moving,
+            levels=levels,
+            deterministic=det,
+        )
+        for k in _SCALARS:
+            seq_scores[k].append(_finite_or_nan(getattr(sc, k)))
+        seq_scores["mse_thesis"].append(_finite_or_nan(sc_t.mse_thesis))
+        seq_scores["coverage"].append(sc.coverage)
+        steps["mse"].append(sc.mse_per_step)
+        steps["crps"].append(sc.crps_per_step)
+
+        if derived:
+            u_auto = autonomous_control(np.asarray(seq_h.u), L)
+            _, paths_a = simulate(
+                seq_h.with_arrays(seq_h.y, u_auto), model_units[i], kw
             )
-            mse_thesis = _finite_or_nan(sc_t["mse_thesis"])
-        for k in ("mse", "rmse", "nlpd", "crps", "calibration_error"):
-            scalars[k].append(_finite_or_nan(sc.get(k)))
-        scalars["mse_thesis"].append(mse_thesis)
-        coverage.append(_coverage(sc, levels))
-        steps["mse"].append(
-            np.asarray(sc.get("mse_per_step", np.full(H, np.nan)), dtype=float)
+            reads = not np.array_equal(paths_a, paths)
+            sc_a = (
+                score_paths(
+                    paths_a,
+                    truth,
+                    L,
+                    honest_units[i],
+                    moving=moving,
+                    levels=levels,
+                    deterministic=det,
+                )
+                if reads
+                else sc
+            )
+        else:
+            reads, sc_a = False, sc
+        oracle.append(reads)
+        for k in _AUTONOMOUS:
+            auto[k].append(_finite_or_nan(getattr(sc_a, k)))
+        auto["coverage"].append(sc_a.coverage)
+
+        samples[seq.name] = (paths, truth)
+        samples_n[seq.name] = (
+            honest_units[i].transform_y(paths),
+            honest_units[i].transform_y(truth),
         )
-        steps["crps"].append(
-            np.asarray(sc.get("crps_per_step", np.full(H, np.nan)), dtype=float)
-        )
-        names.append(seq.name)
-        labels.append(seq.label or "")
-        paths = honest.inverse_y(np.asarray(pred.samples))
-        samples[seq.name] = (paths, np.asarray(seq.y[: L + H]))
         if skeleton is not None:
             with np.errstate(all="ignore"):
                 mean_path = paths.mean(axis=0)
@@ -271,55 +452,66 @@ def evaluate(
                 forecast_foot_skate(mean_path, skeleton, rate, L)
             )
             skate["foot_skate_truth"].append(
-                forecast_foot_skate(seq.y[: L + H], skeleton, rate, L)
+                forecast_foot_skate(truth, skeleton, rate, L)
             )
         else:
             skate["foot_skate"].append(float("nan"))
             skate["foot_skate_truth"].append(float("nan"))
 
-    h_max = max(len(a) for a in steps["mse"])
-    per_step = {}
-    for k, arrs in steps.items():
-        padded = np.full((len(arrs), h_max), np.nan)
-        for j, a in enumerate(arrs):
-            padded[j, : len(a)] = a
-        with np.errstate(all="ignore"):
-            col_ok = ~np.all(np.isnan(padded), axis=0)
-            mean = np.full(h_max, np.nan)
-            mean[col_ok] = np.nanmean(padded[:, col_ok], axis=0)
-        per_step[k] = mean.tolist()
-
-    def _mean(v: list[float]) -> float:
-        arr = np.asarray(v, dtype=float)
-        return float(np.mean(arr)) if arr.size else float("nan")
-
-    def _nanmean(v: list[float]) -> float:
-        arr = np.asarray(v, dtype=float)
-        ok = np.isfinite(arr)
-        return float(np.mean(arr[ok])) if ok.any() else math.nan
-
-    metrics: dict[str, Any] = {k: _mean(v) for k, v in scalars.items()}
-    metrics.update({k: _nanmean(v) for k, v in skate.items()})
-    metrics["coverage"] = np.asarray(coverage, dtype=float).mean(axis=0).tolist()
-    trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
+    metrics: dict[str, Any] = {
+        k: _mean(v) for k, v in seq_scores.items() if k != "coverage"
+    }
+    metrics.update({k: summarise(v) for k, v in skate.items()})
+    metrics["coverage"] = (
+        np.asarray(seq_scores["coverage"], float).mean(axis=0).tolist()
+    )
+    for k in _AUTONOMOUS:
+        metrics[f"{k}_autonomous"] = _mean(auto[k])
+    metrics["coverage_autonomous"] = (
+        np.asarray(auto["coverage"], float).mean(axis=0).tolist()
+    )
+    metrics["oracle_control"] = float(any(oracle))
+    metrics["channels_excluded"] = float(np.sum(~moving))
     metrics["elbo_per_obs"] = _finite_or_nan(fitted.final_elbo_per_obs)
-    fit_seconds = float(fitted.fit_seconds) if fitted.fit_seconds else fit_wall
+
+    names = [s.name for s in test]
+    labels = [s.label or "" for s in test]
+    per_sequence: dict[str, list[Any]] = {"names": names, "labels": labels}
+    per_sequence.update(seq_scores)
+    per_sequence.update({f"{k}_autonomous": v for k, v in auto.items()})
+    per_sequence["oracle_control"] = oracle
+    per_sequence.update(skate)
+    groups: dict[str, dict[str, Any]] = {}
+    for lab in dict.fromkeys(labels):
+        idx = [j for j, x in enumerate(labels) if x == lab]
+        g = {
+            k: _mean([seq_scores[k][j] for j in idx])
+            for k in _SCALARS + ("mse_thesis",)
+        }
+        g["coverage"] = (
+            np.asarray([seq_scores["coverage"][j] for j in idx], float)
+            .mean(axis=0)
+            .tolist()
+        )
+        g["n"] = len(idx)
+        groups[lab] = g
+    trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
     return ProtocolResult(
         metrics=metrics,
-        per_step=per_step,
-        per_sequence={
-            "names": names,
-            "labels": labels,
-            "mse": scalars["mse"],
-            "mse_thesis": scalars["mse_thesis"],
-            "foot_skate": skate["foot_skate"],
-        },
+        per_step={k: _per_step_mean(v) for k, v in steps.items()},
+        per_sequence=per_sequence,
         elbo_trace=trace.tolist(),
-        fit_seconds=fit_seconds,
+        fit_seconds=float(fitted.fit_seconds or 0.0),
         compile_seconds=float(fitted.compile_seconds or 0.0),
         predict_seconds=t_pred,
         samples=samples,
         deterministic=deterministic,
+        groups=groups,
+        normalisers=[
+            {"honest": h, "thesis": t}
+            for h, t in zip(honest_units, thesis_units, strict=True)
+        ],
+        samples_normalised=samples_n,
     )
 
 

@@ -8,6 +8,7 @@ from bench_helpers import run_cli, write_preset, write_suite
 
 from rgp_zoo.bench.presets import load_preset
 from rgp_zoo.bench.runner import run_suite, task_seed
+from rgp_zoo.bench.scoring import sequence_seed
 from rgp_zoo.bench.spec import Registries, check_suite, load_suite
 from rgp_zoo.bench.store import read_results
 from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
@@ -53,13 +54,15 @@ def test_per_sequence_thesis_score_uses_each_test_sequences_own_statistics(
     seq = data.test[0]
     own = fit_normalisers(data.test, "per_sequence")[0].transform(seq)
     pred = arch.predict(
-        fitted, own, seed_length=20, horizon=30, num_paths=8, seed=seed + 1
+        fitted, own, seed_length=20, horizon=30, num_paths=8,
+        seed=sequence_seed(seed, seq.name),
     )
     thesis = score_forecast(pred.samples, own.y[:50], 20).mse_thesis
     train_stats = fit_normalisers(data.test, "global", reference=data.train)[0]
     hon = train_stats.transform(seq)
     pred = arch.predict(
-        fitted, hon, seed_length=20, horizon=30, num_paths=8, seed=seed + 1
+        fitted, hon, seed_length=20, horizon=30, num_paths=8,
+        seed=sequence_seed(seed, seq.name),
     )
     honest = score_forecast(pred.samples, hon.y[:50], 20).mse
     assert rec["per_sequence"]["mse_thesis"][0] == pytest.approx(thesis, rel=1e-12)

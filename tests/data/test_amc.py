@@ -17,7 +17,10 @@ from rgp_zoo.data.mocap import (
     write_amc,
 )
 
-SUBJECTS = {35: "subject35", 64: "subject64", 118: "subject118"}
+# AMC trials per subject folder in the shared data (MANIFEST.md); other subjects
+# may sit beside them and are round-tripped too
+AMC_TRIALS = {"subject35": 21, "subject02": 1, "subject09": 1, "subject64": 10,
+              "subject118": 30}
 
 
 def _amc_files(data_dir):
@@ -27,7 +30,9 @@ def _amc_files(data_dir):
 @pytest.mark.timeout(120)
 def test_round_trip_every_shared_amc(data_dir, tmp_path):
     files = _amc_files(data_dir)
-    assert len(files) == 21 + 10 + 30
+    for folder, count in AMC_TRIALS.items():
+        here = [f for f in files if f.parent.name == folder]
+        assert len(here) >= count, f"{folder}: {len(here)} AMC files, expected {count}"
     skels = {}
     for f in files:
         subj = f.parent.name.removeprefix("subject")

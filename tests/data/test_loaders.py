@@ -21,12 +21,26 @@ from rgp_zoo.data.sysid import SYSID
 MOCAP = ("cmu_walk", "cmu_run", "cmu_walk_run", "cmu_golf", "cmu_jump")
 
 
-@pytest.mark.timeout(120)
-def test_all_74_shared_files_load(data_dir):
+# the files the MANIFEST lists, per folder; other folders (more subjects, more
+# records) may sit beside them and must load too
+SHARED_FILES = {
+    "cmu/subject35": 22,  # 35.asf + 21 walking trials
+    "cmu/subject02": 2,  # 02.asf + 02_01 (walk)
+    "cmu/subject09": 2,  # 09.asf + 09_06 (run)
+    "cmu/subject64": 11,  # 64.asf + 10 golf swings
+    "cmu/subject118": 31,  # 118.asf + 30 jumps
+    "cmu/processed": 2,
+}
+
+
+@pytest.mark.timeout(180)
+def test_every_shared_file_loads(data_dir):
     files = sorted(
         p for p in data_dir.rglob("*") if p.is_file() and p.name != "MANIFEST.md"
     )
-    assert len(files) == 74
+    for folder, count in SHARED_FILES.items():
+        here = [p for p in files if p.parent == data_dir / folder]
+        assert len(here) >= count, f"{folder}: {len(here)} files, expected {count}"
     skels = {}
     for p in files:
         if p.suffix == ".asf":
