@@ -67,10 +67,12 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 __all__ = [
     "ProtocolResult",
     "autonomous_control",
+    "best_start",
     "evaluate",
     "forecast_foot_skate",
     "honest_normaliser",
     "is_derived_control",
+    "restart_seeds",
     "score_fitted",
 ]
 
@@ -253,6 +255,7 @@ def evaluate(
     horizon: int | None,
     levels: tuple[float, ...],
     skeleton: Any = None,
+    restarts: int = 1,
 ) -> ProtocolResult:
     """Fit one task and score it (see the module docstring).
 
@@ -269,10 +272,19 @@ def evaluate(
         levels: coverage levels.
         skeleton: the dataset's skeleton (mocap): adds ``foot_skate`` and
             ``foot_skate_truth``; ``None``: both NaN.
+        restarts: fit this many starts (:func:`restart_seeds`) and keep the one
+            with the best final training ELBO per observation; the rule, every
+            start's ELBO and the chosen start are stored in ``metrics``
+            (``restart_elbos``, ``restart_chosen``). Test data plays no part.
 
     Raises:
+        ConfigError: ``restarts`` is not a positive integer.
         Whatever fitting or prediction raises (the runner records it).
     """
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
+        from rgp_zoo.models.base import ConfigError
+
+        raise ConfigError(f"restarts must be an integer >= 1, got {restarts!r}")
     proto = preset.protocol
     config = preset.build_config(architecture)
     train_n = normalise_batch(
@@ -280,8 +292,13 @@ def evaluate(
         fit_normalisers(train, proto.normalisation, normalise_u=proto.normalise_u),
     )
     t0 = time.perf_counter()
-    fitted = architecture.fit(train_n, config, train_config, seed=seed)
+    starts = []
+    for start_seed in restart_seeds(seed, restarts):
+        starts.append(architecture.fit(train_n, config, train_config, seed=start_seed))
     fit_wall = time.perf_counter() - t0
+    elbos = [_finite_or_nan(f.final_elbo_per_obs) for f in starts]
+    chosen = best_start(elbos)
+    fitted = starts[chosen]
     result = score_fitted(
         architecture,
         fitted,
@@ -294,9 +311,30 @@ def evaluate(
         levels=levels,
         skeleton=skeleton,
     )
-    if not fitted.fit_seconds:
-        result.fit_seconds = fit_wall
+    result.fit_seconds = (
+        float(sum(f.fit_seconds or 0.0 for f in starts)) or fit_wall
+    )
+    result.compile_seconds = float(sum(f.compile_seconds or 0.0 for f in starts))
+    if restarts > 1:
+        result.metrics["restart_elbos"] = elbos
+        result.metrics["restart_chosen"] = chosen
     return result
+
+
+def restart_seeds(seed: int, restarts: int) -> list[int]:
+    """Fit seeds of ``restarts`` starts: the task seed first, then stable hashes.
+
+    Start 0 is the single-start fit, so ``restarts = 1`` reproduces it.
+    """
+    return [seed] + [sequence_seed(seed, f"restart/{r}") for r in range(1, restarts)]
+
+
+def best_start(elbos: list[float]) -> int:
+    """Index of the highest finite training ELBO (the first start if none is)."""
+    arr = np.asarray(elbos, dtype=float)
+    if not np.isfinite(arr).any():
+        return 0
+    return int(np.nanargmax(np.where(np.isfinite(arr), arr, -np.inf)))
 
 
 def score_fitted(

@@ -248,3 +248,35 @@ def test_score_fitted_equals_what_evaluate_stores() -> None:
     )
     assert json.dumps(res.metrics) == json.dumps(again.metrics)  # NaN == NaN here
     assert json.dumps(res.per_sequence) == json.dumps(again.per_sequence)
+
+
+class SeedElbo(SeedMean):
+    """Its training ELBO and its spread depend on the fit seed."""
+
+    name: ClassVar[str] = "seed_elbo"
+
+    def fit(self, train, config, train_config=None, *, seed=0):  # noqa: ANN001, D102
+        elbo = float(np.random.default_rng(seed).normal())
+        return FittedModel(
+            architecture=self.name, config=_Cfg(spread=1.0 + abs(elbo)), params={},
+            elbo_trace=np.asarray([elbo]), n_obs=1,
+        )
+
+
+def test_restarts_keep_the_best_training_elbo() -> None:
+    from rgp_zoo.bench.protocol import restart_seeds
+    from rgp_zoo.models.base import ConfigError
+
+    train, test = _split()
+    arch = SeedElbo()
+    kw = dict(train_config=None, seed=5, num_paths=16, horizon=10, levels=LEVELS)
+    one = evaluate(arch, _preset("global"), train, test, **kw)
+    many = evaluate(arch, _preset("global"), train, test, restarts=4, **kw)
+    elbos = [float(np.random.default_rng(s).normal()) for s in restart_seeds(5, 4)]
+    assert many.metrics["restart_elbos"] == pytest.approx(elbos)
+    assert many.metrics["restart_chosen"] == int(np.argmax(elbos))
+    assert many.metrics["elbo_per_obs"] == pytest.approx(max(elbos))
+    assert one.metrics["elbo_per_obs"] == pytest.approx(elbos[0])  # start 0 = 1 start
+    assert "restart_elbos" not in one.metrics
+    with pytest.raises(ConfigError, match="restarts"):
+        evaluate(arch, _preset("global"), train, test, restarts=0, **kw)
