@@ -26,6 +26,8 @@ evaluation protocol. The format (every table but ``[config]`` is validated here;
     normalisation = "per_sequence"    # "per_sequence" | "global" | "none"
     seed_length = 20                  # true frames that seed each free simulation
     normalise_u = true                # normalise controls too
+    input_delay = 1                   # 1: u_{t-1}… (causal), 0: u_t… (feedthrough);
+                                      # omitted: by the kind of control
 
     [thesis]                          # optional: the reference thesis's MSE
     cmu_walk = [0.337, 0.245, 0.308, 0.311]   # per test sequence, keyed by dataset
@@ -100,11 +102,19 @@ class Protocol:
         normalisation: scheme the model is trained (and thesis-scored) under.
         seed_length: true frames given to every free simulation.
         normalise_u: normalise controls with the same scheme.
+        input_delay: steps between a control and the first output it acts on.
+            ``1``: strictly causal regressors ``u_{t−1} … u_{t−L_u}`` (the
+            convention of the system-identification literature); ``0``: direct
+            feedthrough ``u_t … u_{t−L_u+1}``; ``None`` (default): ``0`` for a
+            control derived from the outputs (the mocap root delta of frame
+            ``t``, the thesis's choice) and ``1`` for an exogenous input. See
+            :func:`rgp_zoo.bench.protocol.resolved_input_delay`.
     """
 
     normalisation: str = "per_sequence"
     seed_length: int = 20
     normalise_u: bool = True
+    input_delay: int | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -200,7 +210,7 @@ class Preset:
             "architecture": self.architecture,
             "config": config_identity(self.build_config(architecture)),
             "train": train_dict,
-            "protocol": dataclasses.asdict(self.protocol),
+            "protocol": _protocol_identity(self.protocol),
         }
 
     def config_hash(self, architecture: Any, budget: Budget | None = None) -> str:
@@ -301,6 +311,20 @@ def _parse_train(path, text, data: dict) -> TrainConfig:  # noqa: ANN001
         raise  # unreachable
 
 
+# [protocol] keys added after results were first committed: they enter a preset's
+# identity only when set, so results of presets that leave them at the default
+# keep their config hash
+_LATE_PROTOCOL_KEYS = {"input_delay": None}
+
+
+def _protocol_identity(protocol: Protocol) -> dict[str, Any]:
+    out = dataclasses.asdict(protocol)
+    for k, default in _LATE_PROTOCOL_KEYS.items():
+        if out.get(k) == default:
+            out.pop(k)
+    return out
+
+
 def _parse_protocol(path, text, data: dict) -> Protocol:  # noqa: ANN001
     fields = {f.name: f for f in dataclasses.fields(Protocol)}
     unknown = set(data) - set(fields)
@@ -313,9 +337,21 @@ def _parse_protocol(path, text, data: dict) -> Protocol:  # noqa: ANN001
             "protocol",
             f"unknown [protocol] key(s) {sorted(unknown)}; valid: {sorted(fields)}",
         )
-    types = {"normalisation": str, "seed_length": int, "normalise_u": bool}
+    types = {
+        "normalisation": str, "seed_length": int, "normalise_u": bool,
+        "input_delay": int,
+    }
     for k, v in data.items():
         _check_type(path, text, "protocol", k, v, types[k])
+    if data.get("input_delay", 0) not in (0, 1):
+        _fail(
+            path,
+            text,
+            "input_delay",
+            "protocol",
+            f"[protocol] input_delay must be 0 (feedthrough) or 1 (strictly "
+            f"causal), got {data['input_delay']!r}",
+        )
     if data.get("normalisation", "per_sequence") not in NORMALISATIONS:
         _fail(
             path,

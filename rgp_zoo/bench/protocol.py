@@ -68,10 +68,12 @@ __all__ = [
     "ProtocolResult",
     "autonomous_control",
     "best_start",
+    "delay_inputs",
     "evaluate",
     "forecast_foot_skate",
     "honest_normaliser",
     "is_derived_control",
+    "resolved_input_delay",
     "restart_seeds",
     "score_fitted",
 ]
@@ -176,6 +178,41 @@ def _training_stat_control(seq: Sequence, norm: Normaliser) -> Sequence:
     return seq.with_arrays(seq.y, root_delta_control(seq.y, normaliser=norm))
 
 
+def resolved_input_delay(protocol: Any, seq: Sequence) -> int:
+    """The preset's ``input_delay``, or the data's convention when unset.
+
+    ``0`` (feedthrough) for a control derived from the outputs of the same frame
+    (:func:`is_derived_control`), ``1`` (strictly causal) for an exogenous input;
+    ``0`` for data without controls (nothing to shift).
+    """
+    delay = getattr(protocol, "input_delay", None)
+    if seq.u is None:
+        return 0
+    if delay is None:
+        return 0 if is_derived_control(seq) else 1
+    return int(delay)
+
+
+def delay_inputs(seq: Sequence, delay: int) -> Sequence:
+    """``seq`` with controls shifted ``delay`` steps later: ``u'_t = u_{t−delay}``.
+
+    With ``delay = 1`` a model's control window ``u'_t … u'_{t−L_u+1}`` is the
+    strictly causal ``u_{t−1} … u_{t−L_u}``. The first ``delay`` rows, whose
+    inputs precede the record, repeat ``u_0``.
+    """
+    if delay == 0 or seq.u is None:
+        return seq
+    u = np.asarray(seq.u)
+    shifted = np.concatenate([np.repeat(u[:1], delay, axis=0), u[:-delay]], axis=0)
+    return seq.with_arrays(seq.y, shifted)
+
+
+def _delayed_batch(batch: SequenceBatch, protocol: Any) -> SequenceBatch:
+    return SequenceBatch(
+        delay_inputs(s, resolved_input_delay(protocol, s)) for s in batch
+    )
+
+
 def autonomous_control(u: np.ndarray, seed_length: int) -> np.ndarray:
     """The control a forecaster has at test time: the seed window's mean step.
 
@@ -256,6 +293,7 @@ def evaluate(
     levels: tuple[float, ...],
     skeleton: Any = None,
     restarts: int = 1,
+    k_step: int | None = None,
 ) -> ProtocolResult:
     """Fit one task and score it (see the module docstring).
 
@@ -276,6 +314,7 @@ def evaluate(
             with the best final training ELBO per observation; the rule, every
             start's ELBO and the chosen start are stored in ``metrics``
             (``restart_elbos``, ``restart_chosen``). Test data plays no part.
+        k_step: also score ``k``-step-ahead forecasts (see :func:`score_fitted`).
 
     Raises:
         ConfigError: ``restarts`` is not a positive integer.
@@ -287,9 +326,10 @@ def evaluate(
         raise ConfigError(f"restarts must be an integer >= 1, got {restarts!r}")
     proto = preset.protocol
     config = preset.build_config(architecture)
+    train_d = _delayed_batch(train, proto)
     train_n = normalise_batch(
-        train,
-        fit_normalisers(train, proto.normalisation, normalise_u=proto.normalise_u),
+        train_d,
+        fit_normalisers(train_d, proto.normalisation, normalise_u=proto.normalise_u),
     )
     t0 = time.perf_counter()
     starts = []
@@ -310,10 +350,9 @@ def evaluate(
         horizon=horizon,
         levels=levels,
         skeleton=skeleton,
+        k_step=k_step,
     )
-    result.fit_seconds = (
-        float(sum(f.fit_seconds or 0.0 for f in starts)) or fit_wall
-    )
+    result.fit_seconds = float(sum(f.fit_seconds or 0.0 for f in starts)) or fit_wall
     result.compile_seconds = float(sum(f.compile_seconds or 0.0 for f in starts))
     if restarts > 1:
         result.metrics["restart_elbos"] = elbos
@@ -349,6 +388,7 @@ def score_fitted(
     horizon: int | None,
     levels: tuple[float, ...],
     skeleton: Any = None,
+    k_step: int | None = None,
 ) -> ProtocolResult:
     """Score an already fitted model on ``test`` with the harness's protocol.
 
@@ -369,6 +409,11 @@ def score_fitted(
         horizon: cap on simulated steps (``None``: to the end).
         levels: coverage levels.
         skeleton: the dataset's skeleton (mocap foot skate) or ``None``.
+        k_step: also score ``k``-step-ahead forecasts: from every ``k``-th frame
+            ``t ≥ L`` the model is seeded with the true frames ``t−L … t−1`` and
+            simulates ``min(k, T − t)`` steps; the segments are pooled into
+            ``kstep_mse``/``kstep_rmse``/``kstep_nlpd``/``kstep_crps``/
+            ``kstep_coverage`` (honest units) and ``kstep_rmse_original``.
 
     Returns:
         A :class:`ProtocolResult` (timings of the fit taken from ``fitted``).
@@ -378,6 +423,7 @@ def score_fitted(
     """
     proto = preset.protocol
     scheme, L = proto.normalisation, proto.seed_length
+    train = _delayed_batch(train, proto)  # controls as the model was trained
     moving = moving_channels(train)
     honest_units = scoring_normalisers(train, test, "honest")
     thesis_units = scoring_normalisers(train, test, "thesis")
@@ -393,6 +439,8 @@ def score_fitted(
     samples_n: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     deterministic = False
     t_pred = 0.0
+    rmse_orig: list[float] = []
+    kstep: dict[str, list[Any]] = {}
 
     def simulate(
         seq_in: Sequence, norm: Normaliser, kw: dict
@@ -418,8 +466,9 @@ def score_fitted(
             seed=sequence_seed(seed, seq.name),
         )
         derived = is_derived_control(seq)
+        delay = resolved_input_delay(proto, seq)
         seq_h = _training_stat_control(seq, honest_units[i]) if derived else seq
-        pred, paths = simulate(seq_h, model_units[i], kw)
+        pred, paths = simulate(delay_inputs(seq_h, delay), model_units[i], kw)
         truth = np.asarray(seq.y[: L + H], dtype=np.float64)
         det = bool(pred.deterministic)
         sc = score_paths(
@@ -432,7 +481,7 @@ def score_fitted(
             deterministic=det,
         )
         if scheme == "per_sequence":  # the thesis re-simulated in its own units
-            _, paths_t = simulate(seq, thesis_units[i], kw)
+            _, paths_t = simulate(delay_inputs(seq, delay), thesis_units[i], kw)
         else:
             paths_t = paths
         sc_t = score_paths(
@@ -453,9 +502,8 @@ def score_fitted(
 
         if derived:
             u_auto = autonomous_control(np.asarray(seq_h.u), L)
-            _, paths_a = simulate(
-                seq_h.with_arrays(seq_h.y, u_auto), model_units[i], kw
-            )
+            seq_a = delay_inputs(seq_h.with_arrays(seq_h.y, u_auto), delay)
+            _, paths_a = simulate(seq_a, model_units[i], kw)
             reads = not np.array_equal(paths_a, paths)
             sc_a = (
                 score_paths(
@@ -477,6 +525,22 @@ def score_fitted(
             auto[k].append(_finite_or_nan(getattr(sc_a, k)))
         auto["coverage"].append(sc_a.coverage)
 
+        rmse_orig.append(float(np.sqrt(np.mean((paths.mean(0) - truth)[L:] ** 2))))
+        if k_step:
+            seq_k = delay_inputs(seq_h, delay)
+            for k, v in _k_step_scores(
+                seq_k,
+                model_units[i],
+                honest_units[i],
+                k_step,
+                L,
+                kw,
+                simulate,
+                moving=moving,
+                levels=levels,
+                deterministic=det,
+            ).items():
+                kstep.setdefault(k, []).append(v)
         samples[seq.name] = (paths, truth)
         samples_n[seq.name] = (
             honest_units[i].transform_y(paths),
@@ -508,6 +572,11 @@ def score_fitted(
     metrics["coverage_autonomous"] = (
         np.asarray(auto["coverage"], float).mean(axis=0).tolist()
     )
+    metrics["rmse_original"] = _mean(rmse_orig)
+    for k, v in kstep.items():
+        metrics[f"kstep_{k}"] = (
+            np.asarray(v, float).mean(axis=0).tolist() if k == "coverage" else _mean(v)
+        )
     metrics["oracle_control"] = float(any(oracle))
     metrics["channels_excluded"] = float(np.sum(~moving))
     metrics["elbo_per_obs"] = _finite_or_nan(fitted.final_elbo_per_obs)
@@ -518,6 +587,8 @@ def score_fitted(
     per_sequence.update(seq_scores)
     per_sequence.update({f"{k}_autonomous": v for k, v in auto.items()})
     per_sequence["oracle_control"] = oracle
+    per_sequence["rmse_original"] = rmse_orig
+    per_sequence.update({f"kstep_{k}": v for k, v in kstep.items()})
     per_sequence.update(skate)
     groups: dict[str, dict[str, Any]] = {}
     for lab in dict.fromkeys(labels):
@@ -551,6 +622,55 @@ def score_fitted(
         ],
         samples_normalised=samples_n,
     )
+
+
+def _k_step_scores(
+    seq: Sequence,
+    model_norm: Normaliser,
+    honest_norm: Normaliser,
+    k: int,
+    seed_length: int,
+    kw: dict[str, Any],
+    simulate: Any,
+    *,
+    moving: np.ndarray,
+    levels: tuple[float, ...],
+    deterministic: bool,
+) -> dict[str, Any]:
+    """Pooled ``k``-step-ahead scores of one sequence (see :func:`score_fitted`)."""
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"k_step must be an integer >= 1, got {k!r}")
+    L = seed_length
+    se, nlpd, crps, cov, se_orig, n = 0.0, 0.0, 0.0, np.zeros(len(levels)), 0.0, 0
+    for t in range(L, seq.T, k):
+        h = min(k, seq.T - t)
+        part = seq.slice(t - L, t + h)
+        seg_kw = dict(kw, horizon=h, seed=sequence_seed(kw["seed"], f"k{k}@{t}"))
+        _, paths = simulate(part, model_norm, seg_kw)
+        truth = np.asarray(part.y, dtype=np.float64)
+        sc = score_paths(
+            paths,
+            truth,
+            L,
+            honest_norm,
+            moving=moving,
+            levels=levels,
+            deterministic=deterministic,
+        )
+        se += sc.mse * h
+        nlpd += sc.nlpd * h
+        crps += sc.crps * h
+        cov += np.asarray(sc.coverage, dtype=float) * h
+        se_orig += float(np.mean((paths.mean(0) - truth)[L:] ** 2)) * h
+        n += h
+    return {
+        "mse": se / n,
+        "rmse": math.sqrt(se / n),
+        "nlpd": nlpd / n,
+        "crps": crps / n,
+        "coverage": (cov / n).tolist(),
+        "rmse_original": math.sqrt(se_orig / n),
+    }
 
 
 def is_finite_result(result: ProtocolResult) -> bool:

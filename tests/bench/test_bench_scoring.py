@@ -280,3 +280,80 @@ def test_restarts_keep_the_best_training_elbo() -> None:
     assert "restart_elbos" not in one.metrics
     with pytest.raises(ConfigError, match="restarts"):
         evaluate(arch, _preset("global"), train, test, restarts=0, **kw)
+
+
+class InputEcho(SeedMean):
+    """Forecasts channel 0 as the control of the same step: y_t = u'_t."""
+
+    name: ClassVar[str] = "input_echo"
+
+    def predict(self, fitted, sequence, **kw) -> Prediction:  # noqa: ANN001, D102
+        pred = super().predict(fitted, sequence, **kw)
+        L = kw["seed_length"]
+        s = np.array(pred.samples)
+        s[:, L:, 0] = np.asarray(sequence.u)[L : s.shape[1], 0]
+        return Prediction(s, L, sequence.name)
+
+
+def _causal_split() -> tuple[SequenceBatch, SequenceBatch]:
+    """y_t = u_{t-1} exactly: a strictly causal system (as sysid records are)."""
+    rng = np.random.default_rng(1)
+
+    def make(i: int) -> Sequence:
+        u = rng.normal(size=(40, 1))
+        y = np.concatenate([[[0.0]], u[:-1]]) + np.zeros((40, 1))
+        y = np.concatenate([y, rng.normal(size=(40, 1))], axis=1)
+        return Sequence(y=y, u=u, name=f"s{i}")
+
+    return SequenceBatch(make(i) for i in range(3)), SequenceBatch([make(9)])
+
+
+def test_exogenous_inputs_are_strictly_causal_by_default() -> None:
+    from rgp_zoo.bench.protocol import delay_inputs, resolved_input_delay
+
+    train, test = _causal_split()
+    arch = InputEcho()
+    fitted = arch.fit(None, arch.Config())
+
+    def mse0(delay):  # noqa: ANN001, ANN202
+        preset = _preset("none")
+        preset.protocol.input_delay = delay
+        r = score_fitted(
+            arch, fitted, preset, train, test, seed=0, num_paths=4, horizon=None,
+            levels=LEVELS,
+        )
+        paths, truth = r.samples["s9"]
+        return float(np.mean((paths.mean(0) - truth)[10:, 0] ** 2))
+
+    assert mse0(None) == pytest.approx(0.0, abs=1e-24)  # u_{t-1}: exact
+    assert mse0(1) == pytest.approx(0.0, abs=1e-24)
+    assert mse0(0) > 0.5  # feedthrough reads u_t: wrong by a step
+    assert resolved_input_delay(SimpleNamespace(input_delay=None), test[0]) == 1
+    shifted = delay_inputs(test[0], 1).u
+    np.testing.assert_array_equal(shifted[1:], test[0].u[:-1])
+    np.testing.assert_array_equal(shifted[0], test[0].u[0])
+
+
+def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
+    train, test = _split()
+    arch = SeedMean()
+    fitted = arch.fit(None, arch.Config())
+    r = score_fitted(
+        arch, fitted, _preset("global"), train, test, seed=0, num_paths=16,
+        horizon=None, levels=LEVELS, k_step=15,
+    )
+    # by hand for sequence 0: segments from t = 10, 25, 40, 55 (T = 60)
+    seq, norm = test[0], r.normalisers[0]["honest"]
+    se = n = 0.0
+    for t in range(10, 60, 15):
+        h = min(15, 60 - t)
+        seed_mean = seq.y[t - 10 : t].mean(0)
+        err = norm.transform_y(seed_mean) - norm.transform_y(seq.y[t : t + h])
+        # the mean of 16 paths is the seed mean up to its sampling error
+        se += np.sum(err**2) / 3
+        n += h
+    assert r.per_sequence["kstep_mse"][0] == pytest.approx(se / n, rel=0.1)
+    assert r.metrics["kstep_rmse"] == pytest.approx(
+        np.mean([np.sqrt(m) for m in r.per_sequence["kstep_mse"]]), rel=1e-9
+    )
+    assert len(r.metrics["kstep_coverage"]) == len(LEVELS)
