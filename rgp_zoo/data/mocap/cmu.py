@@ -24,6 +24,7 @@ import numpy as np
 
 from rgp_zoo.data.errors import DatasetNotFoundError
 from rgp_zoo.data.mocap.amc import CMU_FRAME_RATE, read_amc, sample_every
+from rgp_zoo.data.mocap.angles import unwrap_angles
 from rgp_zoo.data.mocap.asf import Skeleton, read_asf
 from rgp_zoo.data.mocap.channels import CMU_SKELETON_BONE_ORDER
 from rgp_zoo.data.mocap.control import root_delta_control, root_delta_names
@@ -100,7 +101,12 @@ def make_sequence(
 
 
 def cmu_raw_sequences(
-    root: Path, subject: int, trials: Iterable[int], *, every: int
+    root: Path,
+    subject: int,
+    trials: Iterable[int],
+    *,
+    every: int,
+    unwrap: bool = True,
 ) -> tuple[list[Sequence], Skeleton]:
     """Sequences from raw AMC files, every ``every``-th frame, skeleton order.
 
@@ -109,6 +115,10 @@ def cmu_raw_sequences(
         subject: CMU subject, e.g. 35.
         trials: trial numbers.
         every: subsampling factor of the 120 Hz originals (4 → 30 Hz).
+        unwrap: unwrap the Euler angles in time at the full frame rate, before
+            subsampling (:func:`~rgp_zoo.data.mocap.angles.unwrap_angles`; an
+            :class:`~rgp_zoo.data.mocap.angles.AngleUnwrapWarning` names each
+            change). ``False`` keeps the file's values exactly.
 
     Raises:
         DatasetNotFoundError: files missing; the message lists them and how to get
@@ -127,9 +137,12 @@ def cmu_raw_sequences(
     names = skel.channel_names()
     seqs = []
     for path in paths[1:]:
-        m = sample_every(read_amc(path, skel, frame_rate=CMU_FRAME_RATE), every)
-        m = m.in_skeleton_order()
-        seqs.append(make_sequence(m.values, path.stem, m.frame_rate, names))
+        m = read_amc(path, skel, frame_rate=CMU_FRAME_RATE).in_skeleton_order()
+        values = m.values
+        if unwrap:
+            values, _ = unwrap_angles(values, names, source=str(path))
+        values = sample_every(values, every)
+        seqs.append(make_sequence(values, path.stem, m.frame_rate / every, names))
     return seqs, skel
 
 
