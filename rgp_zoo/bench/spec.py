@@ -196,6 +196,7 @@ _SUITE_KEYS: dict[str, Any] = {
     "lags": str,
     "preset_seeds": dict,
     "train": dict,
+    "custom_datasets": dict,
 }
 LAG_MODES = ("dataset",)
 _BUDGET_KEYS = {f.name for f in dataclasses.fields(Budget)}
@@ -223,6 +224,9 @@ class Suite:
             presets' own lags everywhere.
         preset_seeds: preset → how many of the seed indices it runs (fewer than
             ``seeds``, for expensive presets; the tables' ``n`` shows it).
+        custom_datasets: name → dataset defined by the suite itself from data
+            files (``[custom_datasets.NAME]`` with ``kind = "amc"``: any CMU
+            trials, :class:`~rgp_zoo.data.mocap.trials.AMCDatasetSpec`).
         path: source file.
     """
 
@@ -246,6 +250,7 @@ class Suite:
     budget: Budget = field(default_factory=Budget)
     lags: str | None = None
     preset_seeds: dict[str, int] = field(default_factory=dict)
+    custom_datasets: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
     def seeds_for(self, preset: str) -> int:
@@ -307,7 +312,13 @@ class Suite:
     @property
     def hash(self) -> str:
         """Hash of everything that defines the suite's tasks and evaluation."""
-        extra = {"preset_seeds": self.preset_seeds} if self.preset_seeds else {}
+        extra: dict[str, Any] = (
+            {"preset_seeds": self.preset_seeds} if self.preset_seeds else {}
+        )
+        if self.custom_datasets:  # only when set: old suite hashes stay valid
+            extra["custom_datasets"] = {
+                k: v.identity() for k, v in self.custom_datasets.items()
+            }
         return canonical_hash(
             {"grids": self.grids, "seeds": self.seeds, **self.evaluation(), **extra}
         )
@@ -442,6 +453,7 @@ def parse_suite(
                 f"{where(path, text, k, 'preset_seeds')}: preset_seeds.{k} must "
                 f"be an integer >= 1, got {v!r}"
             )
+    custom = _custom_datasets(path, text, data.get("custom_datasets", {}))
     train = data.get("train", {})
     bad = set(train) - _BUDGET_KEYS
     if bad:
@@ -475,8 +487,28 @@ def parse_suite(
         budget=budget,
         lags=data.get("lags"),
         preset_seeds=dict(preset_seeds),
+        custom_datasets=custom,
         path=path,
     )
+
+
+def _custom_datasets(path, text, tables: dict[str, Any]) -> dict[str, Any]:  # noqa: ANN001
+    from rgp_zoo.data.mocap.trials import AMCDatasetSpec, TrialSpecError
+
+    out = {}
+    for name, table in tables.items():
+        if not isinstance(table, dict):
+            raise SpecError(
+                f"{where(path, text, name, 'custom_datasets')}: "
+                f"[custom_datasets.{name}] must be a table, got {table!r}"
+            )
+        try:
+            out[name] = AMCDatasetSpec.from_table(name, table)
+        except (TrialSpecError, TypeError) as exc:
+            raise SpecError(
+                f"{where(path, text, name, 'custom_datasets')}: {exc}"
+            ) from None
+    return out
 
 
 def load_suite(name_or_path: str | Path, dirs: list[Path] | None = None) -> Suite:
@@ -603,7 +635,12 @@ def check_suite(
     except UnmetRequirementsError as exc:
         plan.problems.append(exc)
         known = None
+    if known is not None:
+        known |= set(suite.custom_datasets)
     for name in suite.datasets:
+        if name in suite.custom_datasets:
+            _load_custom(plan, name, data_dir, load_data)
+            continue
         if known is not None and name not in known:
             plan.problems.append(
                 SpecError(f"unknown dataset {name!r}; valid names: {sorted(known)}")
@@ -660,6 +697,29 @@ def check_suite(
         if changes:
             plan.overrides[p, d] = changes
     return plan
+
+
+def _load_custom(plan: SuitePlan, name: str, data_dir: str | None, load: bool) -> None:
+    """A suite-defined dataset into ``plan`` (problems collected, not raised)."""
+    from rgp_zoo.data.mocap.trials import load_amc_dataset
+
+    plan.groups[name] = "mocap"
+    if not load:
+        return
+    try:
+        plan.datasets[name] = load_amc_dataset(
+            plan.suite.custom_datasets[name], data_dir
+        )
+    except FileNotFoundError as exc:
+        plan.problems.append(
+            UnmetRequirementsError(f"dataset {name!r} is not available: {exc}")
+        )
+    except Exception as exc:  # noqa: BLE001 - reported, suite stops
+        plan.problems.append(
+            UnmetRequirementsError(
+                f"dataset {name!r} failed to load: {type(exc).__name__}: {exc}"
+            )
+        )
 
 
 def _lag_overrides(suite: Suite, architecture: Any, dataset: Any) -> dict[str, int]:
