@@ -150,9 +150,9 @@ def test_thesis_and_honest_units_by_hand() -> None:
     assert res.per_sequence["mse_thesis"][2] == pytest.approx(thesis, rel=1e-12)
     # honest: run-training statistics only (not the pooled walk+run ones)
     run = Normaliser.fit([s for s in train if s.label == "run"], normalise_u=False)
-    f = slice(10, None)
+    f = slice(10, None)  # simulated frames, moving channels (0 and 1)
     honest = np.mean(
-        (run.transform_y(paths).mean(0)[f] - run.transform_y(truth)[f]) ** 2
+        (run.transform_y(paths).mean(0)[f, :2] - run.transform_y(truth)[f, :2]) ** 2
     )
     assert res.per_sequence["mse"][2] == pytest.approx(honest, rel=1e-12)
     assert res.normalisers[2]["honest"].y_mean == pytest.approx(run.y_mean)
@@ -241,7 +241,7 @@ def test_score_fitted_equals_what_evaluate_stores() -> None:
         arch, _preset("per_sequence"), train, test, train_config=None, seed=4,
         num_paths=32, horizon=20, levels=LEVELS,
     )
-    fitted = arch.fit(None, arch.Config())
+    fitted = arch.fit(train, arch.Config())
     again = score_fitted(
         arch, fitted, _preset("per_sequence"), train, test,
         seed=4, num_paths=32, horizon=20, levels=LEVELS,
@@ -313,7 +313,7 @@ def test_exogenous_inputs_are_strictly_causal_by_default() -> None:
 
     train, test = _causal_split()
     arch = InputEcho()
-    fitted = arch.fit(None, arch.Config())
+    fitted = arch.fit(train, arch.Config())
 
     def mse0(delay):  # noqa: ANN001, ANN202
         preset = _preset("none")
@@ -337,7 +337,7 @@ def test_exogenous_inputs_are_strictly_causal_by_default() -> None:
 def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
     train, test = _split()
     arch = SeedMean()
-    fitted = arch.fit(None, arch.Config())
+    fitted = arch.fit(train, arch.Config())
     r = score_fitted(
         arch, fitted, _preset("global"), train, test, seed=0, num_paths=16,
         horizon=None, levels=LEVELS, k_step=15,
@@ -350,7 +350,7 @@ def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
         seed_mean = seq.y[t - 10 : t].mean(0)
         err = norm.transform_y(seed_mean) - norm.transform_y(seq.y[t : t + h])
         # the mean of 16 paths is the seed mean up to its sampling error
-        se += np.sum(err**2) / 3
+        se += np.sum(err[:, :2] ** 2) / 2  # the moving channels
         n += h
     assert r.per_sequence["kstep_mse"][0] == pytest.approx(se / n, rel=0.1)
     assert r.metrics["kstep_rmse"] == pytest.approx(
