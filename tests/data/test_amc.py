@@ -278,3 +278,52 @@ def test_bone_line_before_first_frame(tiny_motion):
         ":FULLY-SPECIFIED\n:DEGREES\nroot 1 2 3 4 5 6\n1\n",
         r"bad\.amc:3: bone line 'root' before",
     )
+
+
+# -- parser edges (issue 25, item 7) ------------------------------------------------
+@pytest.mark.parametrize(
+    ("tok", "match"),
+    [
+        ("1_000", r"digit-group underscore in value '1_000'"),
+        ("-2_5.5", r"digit-group underscore in value '-2_5\.5'"),
+        ("inf", r"non-finite value 'inf'"),
+        ("-Infinity", r"non-finite value '-Infinity'"),
+        ("1e999", r"non-finite value '1e999' \(overflows to infinity\)"),
+        ("\u0663", r"non-numeric value '\u0663'"),  # ARABIC-INDIC DIGIT THREE
+        ("\uff11.5", r"non-numeric value '\uff11\.5'"),  # FULLWIDTH DIGIT ONE
+    ],
+)
+@pytest.mark.parametrize("with_skeleton", [True, False])
+def test_values_must_be_plain_finite_decimals(
+    tiny_motion, tiny_skeleton, tok, match, with_skeleton
+):
+    lines = _lines(tiny_motion)
+    j = lines.index("4") + 3  # the thigh line of frame 4
+    parts = lines[j].split()
+    lines[j] = " ".join([parts[0], parts[1], tok, *parts[3:]])
+    _bad(
+        "\n".join(lines),
+        rf"bad\.amc:{j + 1}: {match} for bone 'thigh'",
+        tiny_skeleton if with_skeleton else None,
+    )
+
+
+def test_plain_decimal_forms_are_accepted(tiny_skeleton):
+    text = (
+        ":FULLY-SPECIFIED\n:DEGREES\n1\nroot +1 -2. .5 1e2 -1E-2 +0.0\n"
+        "spine 3 4\nthigh 5 6 7\nshin 8\n"
+    )
+    m = parse_amc(text, tiny_skeleton)
+    np.testing.assert_array_equal(m.values[0, :6], [1, -2, 0.5, 100, -0.01, 0])
+
+
+def test_utf8_byte_order_mark_is_ignored(tiny_motion, tiny_skeleton, tmp_path):
+    text = format_amc(tiny_motion)
+    m = parse_amc("\ufeff" + text, tiny_skeleton)
+    np.testing.assert_array_equal(m.values, tiny_motion.values)
+    p = tmp_path / "bom.amc"
+    p.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    np.testing.assert_array_equal(read_amc(p, tiny_skeleton).values, tiny_motion.values)
+    p.write_bytes(b"\xef\xbb\xbf\r\n")
+    with pytest.raises(MocapFormatError, match=r"bom\.amc: empty file"):
+        read_amc(p)

@@ -3,8 +3,12 @@ import pytest
 
 from rgp_zoo.data.mocap import (
     CMU_SKELETON_BONE_ORDER,
+    Bone,
     MocapFormatError,
+    Root,
+    Skeleton,
     format_asf,
+    forward_kinematics,
     parse_asf,
     read_asf,
     write_asf,
@@ -127,3 +131,121 @@ def test_empty_and_binary(tmp_path):
 def test_missing_sections(tiny_skeleton):
     text = format_asf(tiny_skeleton)
     _bad(text.split(":hierarchy")[0], r"missing :hierarchy")
+
+
+# -- parser edges (issue 25, item 7) ------------------------------------------------
+def _chain(n, dof=("rx",)):
+    """root -> b0 -> b1 -> … -> b{n-1}: each bone one unit up, ``dof`` each."""
+    bones = tuple(
+        Bone(i + 1, f"b{i}", np.array([0.0, 1.0, 0.0]), 1.0, np.zeros(3), "XYZ", dof)
+        for i in range(n)
+    )
+    hierarchy = {"root": ("b0",), **{f"b{i}": (f"b{i + 1}",) for i in range(n - 1)}}
+    return bones, hierarchy
+
+
+@pytest.mark.timeout(30)
+def test_a_chain_deeper_than_the_recursion_limit(tmp_path):
+    n = 1200  # > sys.getrecursionlimit() (1000): the old recursive walk overflowed
+    bones, hierarchy = _chain(n)
+    skel = Skeleton(
+        "deep", {"mass": 1.0, "length": 1.0, "angle": "deg"}, Root(), bones, hierarchy
+    )
+    assert skel.joint_names == ("root", *(f"b{i}" for i in range(n)))
+    path = tmp_path / "deep.asf"
+    write_asf(path, skel)
+    back = read_asf(path)
+    assert back.joint_names == skel.joint_names
+    np.testing.assert_array_equal(back.parent_index, np.arange(-1, n))
+    values = np.zeros(back.n_channels)
+    values[6] = 90.0  # b0 turns about x: the whole chain lies along +z
+    x = forward_kinematics(back, values)
+    np.testing.assert_allclose(x[-1], [0.0, 0.0, float(n)], atol=1e-9)
+
+
+def test_a_deep_detached_piece_or_cycle_is_an_error_not_a_crash(tiny_skeleton):
+    bones, hierarchy = _chain(1500)
+    skel = Skeleton(
+        "deep", {"mass": 1.0, "length": 1.0, "angle": "deg"}, Root(), bones, hierarchy
+    )
+    text = format_asf(skel)
+    _bad(text.replace("    root b0\n", ""), r"bone 'b0' is not connected to the root")
+    looped = text.replace("    root b0\n", "    root\n    b1499 b0\n")
+    _bad(looped, r"bad\.asf:\d+: the hierarchy has a cycle through bone 'b0'")
+
+
+def test_skeleton_built_by_hand_must_be_a_tree(tiny_skeleton):
+    s = tiny_skeleton
+    with pytest.raises(ValueError, match=r"bone 'shin' is reached twice"):
+        Skeleton(s.name, s.units, s.root, s.bones, {**s.hierarchy, "spine": ("shin",)})
+    with pytest.raises(ValueError, match=r"reached twice"):  # a cycle under root
+        Skeleton(s.name, s.units, s.root, s.bones, {**s.hierarchy, "shin": ("hip",)})
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        (
+            "length 4.0",
+            "length 4_000.0",
+            r"length has a digit-group underscore in value '4_000\.0'",
+        ),
+        (
+            "direction 0.0 1.0 0.0",
+            "direction 0.0 1_0.0 0.0",
+            r"direction has a digit-group underscore in value '1_0\.0'",
+        ),
+        (
+            "length 0.45",
+            "length 0_45",
+            r"units length has a digit-group underscore in value '0_45'",
+        ),
+        (
+            "(-10.0 170.0)",
+            "(-10.0 1_70.0)",
+            r"limit \(-10\.0 1_70\.0\) has a digit-group underscore",
+        ),
+        ("length 4.0", "length nan", r"length has a non-finite value 'nan'"),
+        ("length 4.0", "length inf", r"length has a non-finite value 'inf'"),
+        ("length 4.0", "length 1e999", r"length has a non-finite value '1e999'"),
+        (
+            "length 4.0",
+            "length -Infinity",
+            r"length has a non-finite value '-Infinity'",
+        ),
+        (
+            "length 4.0",
+            "length \uff14.0",
+            r"length has a non-numeric value '\uff14\.0'",
+        ),
+        ("(-10.0 170.0)", "(nan 170.0)", r"limit \(nan 170\.0\) has a non-finite"),
+    ],
+)
+def test_numbers_must_be_plain_finite_decimals(tiny_skeleton, old, new, match):
+    text = format_asf(tiny_skeleton)
+    assert old in text
+    bad = text.replace(old, new, 1)
+    err = _bad(bad, rf"bad\.asf:\d+: {match}")
+    assert new.split()[-1].strip("()") in bad.splitlines()[err.line - 1]
+
+
+def test_infinite_limits_mean_no_limit(tiny_skeleton):
+    text = format_asf(tiny_skeleton).replace("(-10.0 170.0)", "(-inf inf)")
+    assert parse_asf(text).bone("shin").limits == ((-np.inf, np.inf),)
+
+
+def test_utf8_byte_order_mark_is_ignored(tiny_skeleton, tmp_path):
+    text = format_asf(tiny_skeleton)
+    want = parse_asf(text)
+    assert parse_asf("\ufeff" + text).joint_names == want.joint_names
+    p = tmp_path / "bom.asf"
+    p.write_bytes(b"\xef\xbb\xbf" + text.replace("\n", "\r\n").encode())
+    got = read_asf(p)
+    assert got.joint_names == want.joint_names and got.name == want.name
+
+
+def test_utf16_is_named(tiny_skeleton, tmp_path):
+    p = tmp_path / "u16.asf"
+    p.write_bytes(format_asf(tiny_skeleton).encode("utf-16"))
+    with pytest.raises(MocapFormatError, match=r"u16\.asf:1: UTF-16/UTF-32 byte-order"):
+        read_asf(p)

@@ -30,6 +30,7 @@ from rgp_zoo.data.mocap.channels import (
     skeleton_bone_order,
     skeleton_to_amc_order,
 )
+from rgp_zoo.data.mocap.download import download_cmu
 from rgp_zoo.data.mocap.errors import ChecksumError, DownloadError, MocapFormatError
 from rgp_zoo.data.mocap.kinematics import (
     bone_lengths,
@@ -52,6 +53,7 @@ __all__ = [
     "amc_to_skeleton_order",
     "bone_lengths",
     "channel_permutation",
+    "download_cmu",
     "euler_matrices",
     "format_amc",
     "format_asf",

@@ -10,8 +10,9 @@ have 29 bone lines and 62 values per frame at 120 Hz.
 e.g. the depth-first skeleton order of the thesis (``motion.reorder(
 skeleton.depth_first_bones)``).
 
-Reading is one pass over the lines plus one vectorised float conversion, about
-0.1 s per 1000 CMU frames. Writing uses the shortest round-trip representation
+Reading is one pass over the lines plus one vectorised float conversion (values
+must be plain finite decimals: no ``1_000``, ``nan`` or ``inf``), about 0.1 s per
+1000 CMU frames. Writing uses the shortest round-trip representation
 of each float, so read → write → read is exact.
 """
 
@@ -25,7 +26,12 @@ from typing import TYPE_CHECKING, overload
 import numpy as np
 
 from rgp_zoo.data.mocap.errors import MocapFormatError
-from rgp_zoo.data.mocap.textio import read_text
+from rgp_zoo.data.mocap.textio import (
+    number_problem,
+    plain_decimals,
+    read_text,
+    strip_bom,
+)
 
 if TYPE_CHECKING:
     from rgp_zoo.data.mocap.asf import Skeleton
@@ -166,25 +172,18 @@ def _is_frame_number(tok: str) -> bool:
 
 
 def _locate_bad_value(
-    src: str, lines: list[str], start: int, stop: int, bad: str
+    src: str, lines: list[str], start: int, stop: int
 ) -> MocapFormatError:
-    """Find the first line in ``lines[start:stop]`` with a bad value."""
+    """The error for the first value in ``lines[start:stop]`` that is not plain."""
     for j in range(start, stop):
         parts = lines[j].split()
         if not parts or _is_frame_number(parts[0]):
             continue
         for tok in parts[1:]:
-            try:
-                v = float(tok)
-            except ValueError:
-                return MocapFormatError(
-                    src, j + 1, f"non-numeric value {tok!r} for bone {parts[0]!r}"
-                )
-            if not np.isfinite(v):
-                return MocapFormatError(
-                    src, j + 1, f"non-finite value {tok!r} for bone {parts[0]!r}"
-                )
-    return MocapFormatError(src, None, f"non-numeric value {bad!r}")
+            problem = number_problem(tok)
+            if problem is not None:
+                return MocapFormatError(src, j + 1, f"{problem} for bone {parts[0]!r}")
+    return MocapFormatError(src, None, "a value is not a plain finite number")
 
 
 def parse_amc(
@@ -198,7 +197,7 @@ def parse_amc(
 ) -> Motion:
     """Parse AMC text (see :func:`read_amc`)."""
     src = str(source)
-    lines = text.splitlines()
+    lines = strip_bom(text).splitlines()
     n = len(lines)
     comments: list[str] = []
     fully = False
@@ -386,12 +385,14 @@ def parse_amc(
     assert layout is not None
     n_frames = len(frame_lines)
     width = sum(ndof[b] for b in layout)
+    # one vectorised conversion; NumPy, like float(), takes '1_000', 'nan', 'inf'
+    # and non-ASCII digits, so a character check follows (plain decimals only)
     try:
         flat = np.array(tokens, dtype=np.float64)
     except ValueError:
-        raise _locate_bad_value(src, lines, i, n, "?") from None
-    if not np.isfinite(flat).all():
-        raise _locate_bad_value(src, lines, i, n, "nan/inf")
+        raise _locate_bad_value(src, lines, i, n) from None
+    if not np.isfinite(flat).all() or not plain_decimals(tokens):
+        raise _locate_bad_value(src, lines, i, n)
     values = flat.reshape(n_frames, width)
     if reorder:
         _apply_reorder(values, layout, ndof, reorder)
@@ -456,8 +457,10 @@ def read_amc(
     Raises:
         MocapFormatError: with file name and line number — missing
             ``:FULLY-SPECIFIED``/``:DEGREES`` header, unknown bone, wrong number of
-            values, non-numeric value, frame numbers out of order or missing, a
+            values, a value that is not a plain finite decimal (``abc``, ``1_000``,
+            ``nan``, ``inf``, ``1e999``), frame numbers out of order or missing, a
             truncated last frame (unless ``drop_truncated``), empty or binary file.
+            A leading UTF-8 byte-order mark is ignored.
 
     """
     path = Path(path)

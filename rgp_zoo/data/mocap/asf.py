@@ -16,13 +16,14 @@ walk of the hierarchy used by ``cmu35WalkJog.mat`` and the reference thesis.
 ``limits`` are kept as information only: real CMU data violates them (wrists,
 thumbs, toes), so nothing is ever clamped.
 
-Parsing is O(number of lines); errors raise :class:`MocapFormatError` with the file
-name and line number.
+Parsing is O(number of lines), without recursion (a chain of thousands of bones
+is fine); numbers must be plain finite decimals (:func:`~rgp_zoo.data.mocap.textio.
+parse_number`); errors raise :class:`MocapFormatError` with the file name and line
+number.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rgp_zoo.data.mocap.errors import MocapFormatError
-from rgp_zoo.data.mocap.textio import read_text
+from rgp_zoo.data.mocap.textio import parse_number, read_text, strip_bom
 
 __all__ = [
     "Bone",
@@ -129,14 +130,21 @@ class Skeleton:
     def __post_init__(self) -> None:
         by_name = {b.name: b for b in self.bones}
         object.__setattr__(self, "_by_name", by_name)
+        # depth-first, children in file order; iterative so that a deep chain of
+        # bones cannot exhaust Python's recursion limit
         order: list[str] = []
-
-        def visit(name: str) -> None:
+        seen: set[str] = set()
+        stack = ["root"]
+        while stack:
+            name = stack.pop()
+            if name in seen:
+                raise ValueError(
+                    f"skeleton {self.name!r}: bone {name!r} is reached twice from the "
+                    "root; the hierarchy must be a tree"
+                )
+            seen.add(name)
             order.append(name)
-            for child in self.hierarchy.get(name, ()):
-                visit(child)
-
-        visit("root")
+            stack.extend(reversed(self.hierarchy.get(name, ())))
         object.__setattr__(self, "_depth_first", tuple(order))
 
     # -- lookup -------------------------------------------------------------------
@@ -264,15 +272,7 @@ def _floats(src: str, line: int, toks: list[str], n: int, what: str) -> np.ndarr
         raise MocapFormatError(
             src, line, f"{what} needs {n} number(s), got {len(toks)}"
         )
-    try:
-        vals = np.array([float(t) for t in toks])
-    except ValueError:
-        raise MocapFormatError(
-            src, line, f"{what} has a non-numeric value in {' '.join(toks)!r}"
-        ) from None
-    if not np.all(np.isfinite(vals)):
-        raise MocapFormatError(src, line, f"{what} has a non-finite value")
-    return vals
+    return np.array([parse_number(t, src, line, what) for t in toks])
 
 
 def _parse_units(src: str, lines: _Lines) -> dict:
@@ -342,14 +342,11 @@ def _parse_limits(src: str, ln: int, text: str) -> list[tuple[float, float]]:
         raise MocapFormatError(src, ln, "limits need (low high) pairs")
     out = []
     for lo, hi in zip(toks[::2], toks[1::2], strict=True):
-        try:
-            pair = (float(lo), float(hi))
-        except ValueError:
-            raise MocapFormatError(
-                src, ln, f"non-numeric limit in ({lo} {hi})"
-            ) from None
-        if any(math.isnan(v) for v in pair):
-            raise MocapFormatError(src, ln, f"NaN limit in ({lo} {hi})")
+        what = f"limit ({lo} {hi})"
+        pair = (
+            parse_number(lo, src, ln, what, allow_inf=True),
+            parse_number(hi, src, ln, what, allow_inf=True),
+        )
         out.append(pair)
     return out
 
@@ -482,17 +479,20 @@ def _check_tree(
     bones: tuple[Bone, ...],
     end_line: int | None,
 ) -> None:
+    """Every bone hangs from the root: O(J), no recursion (chains may be deep)."""
     parent = {c: p for p, cs in hierarchy.items() for c in cs}
+    reached = {"root"}
+    stack = ["root"]
+    while stack:  # children have one parent each (checked), so no node twice
+        for c in hierarchy.get(stack.pop(), ()):
+            reached.add(c)
+            stack.append(c)
     for b in bones:
+        if b.name in reached:
+            continue
         seen = {b.name}
         node = b.name
-        while node != "root":
-            if node not in parent:
-                raise MocapFormatError(
-                    src,
-                    where.get(b.name, end_line),
-                    f"bone {b.name!r} is not connected to the root in :hierarchy",
-                )
+        while node in parent:  # walk up until the top of the detached piece
             node = parent[node]
             if node in seen:
                 raise MocapFormatError(
@@ -501,21 +501,29 @@ def _check_tree(
                     f"the hierarchy has a cycle through bone {b.name!r}",
                 )
             seen.add(node)
+        raise MocapFormatError(
+            src,
+            where.get(b.name, end_line),
+            f"bone {b.name!r} is not connected to the root in :hierarchy",
+        )
 
 
 def parse_asf(text: str, *, source: str | Path = "<string>") -> Skeleton:
     """Parse ASF text.
 
     Args:
-        text: the file's contents (LF or CRLF).
+        text: the file's contents (LF or CRLF; a leading byte-order mark is
+            ignored).
         source: file name used in error messages.
 
     Raises:
-        MocapFormatError: malformed file, with file name and line number.
+        MocapFormatError: malformed file, with file name and line number; numbers
+            must be plain finite decimals (no ``1_000``, ``nan`` or ``inf``; ``limits``
+            may say ``inf``/``-inf``).
 
     """
     src = str(source)
-    lines = _Lines(text)
+    lines = _Lines(strip_bom(text))
     if not lines.items:
         raise MocapFormatError(src, None, "empty ASF file")
     name, version = "", "1.10"

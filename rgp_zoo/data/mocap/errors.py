@@ -29,7 +29,12 @@ class MocapFormatError(ValueError):
 
 
 class DownloadError(OSError):
-    """A file could not be downloaded (offline, HTTP error, dropped connection)."""
+    """A file could not be downloaded, or what arrived is not the file.
+
+    Offline, HTTP error, dropped connection, a length that differs from the
+    server's, or content that does not parse as the ASF/AMC file it should be. The
+    message names the URL (or file) and what was wrong.
+    """
 
 
 class ChecksumError(DownloadError):
