@@ -94,6 +94,9 @@ def canonical_hash(obj: Any) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
+TEST_CENTRINGS = ("training", "seed", "offset")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Protocol:
     """How a preset is evaluated (see :mod:`rgp_zoo.bench.protocol`).
@@ -109,12 +112,22 @@ class Protocol:
             control derived from the outputs (the mocap root delta of frame
             ``t``, the thesis's choice) and ``1`` for an exogenous input. See
             :func:`rgp_zoo.bench.protocol.resolved_input_delay`.
+        test_centring: where a test sequence's offsets come from when it is
+            mapped into the model's units: ``"training"`` (default, ``None``:
+            the training statistics), ``"seed"`` (each channel's mean over the
+            seed window, which the forecaster is given) or ``"offset"`` (the seed
+            window's departure from the training mean, shrunk by how far training
+            windows stray: :func:`rgp_zoo.bench.protocol.seed_centred`); scale
+            from training. So another person's constant joint-angle offsets are
+            not read as motion. Scores are unaffected: they use training
+            statistics.
     """
 
     normalisation: str = "per_sequence"
     seed_length: int = 20
     normalise_u: bool = True
     input_delay: int | None = None
+    test_centring: str | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -314,7 +327,7 @@ def _parse_train(path, text, data: dict) -> TrainConfig:  # noqa: ANN001
 # [protocol] keys added after results were first committed: they enter a preset's
 # identity only when set, so results of presets that leave them at the default
 # keep their config hash
-_LATE_PROTOCOL_KEYS = {"input_delay": None}
+_LATE_PROTOCOL_KEYS = {"input_delay": None, "test_centring": None}
 
 
 def _protocol_identity(protocol: Protocol) -> dict[str, Any]:
@@ -339,7 +352,7 @@ def _parse_protocol(path, text, data: dict) -> Protocol:  # noqa: ANN001
         )
     types = {
         "normalisation": str, "seed_length": int, "normalise_u": bool,
-        "input_delay": int,
+        "input_delay": int, "test_centring": str,
     }
     for k, v in data.items():
         _check_type(path, text, "protocol", k, v, types[k])
@@ -360,6 +373,15 @@ def _parse_protocol(path, text, data: dict) -> Protocol:  # noqa: ANN001
             "protocol",
             f"[protocol] normalisation must be one of {list(NORMALISATIONS)}, got "
             f"{data['normalisation']!r}",
+        )
+    if data.get("test_centring", "training") not in TEST_CENTRINGS:
+        _fail(
+            path,
+            text,
+            "test_centring",
+            "protocol",
+            f"[protocol] test_centring must be one of {list(TEST_CENTRINGS)}, got "
+            f"{data['test_centring']!r}",
         )
     if data.get("seed_length", 20) < 0:
         _fail(

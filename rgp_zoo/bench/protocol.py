@@ -156,6 +156,58 @@ def model_normalisers(
     return out
 
 
+def window_mean_spread(train: SequenceBatch, seed_length: int) -> np.ndarray:
+    """How far a seed window's mean strays from the training mean, per channel.
+
+    The RMS deviation of every ``L``-frame window mean of the training sequences
+    from their pooled mean, ``(D_y,)``.
+    """
+    y = [np.asarray(s.y, dtype=np.float64) for s in train]
+    mu = np.concatenate(y).mean(axis=0)
+    devs = []
+    for v in y:
+        if v.shape[0] < seed_length or seed_length < 1:
+            continue
+        c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
+        means = (c[seed_length:] - c[:-seed_length]) / seed_length
+        devs.append(means - mu)
+    if not devs:
+        return np.zeros(mu.shape)
+    return np.sqrt(np.mean(np.concatenate(devs) ** 2, axis=0))
+
+
+def seed_centred(
+    norm: Normaliser,
+    seq: Sequence,
+    seed_length: int,
+    spread: np.ndarray | None = None,
+) -> Normaliser:
+    """``norm`` with each output's offset moved towards ``seq``'s seed window.
+
+    Only the first ``seed_length`` frames, which the forecaster is given, are
+    read; the scale stays the training one.
+
+    Args:
+        norm: the training-statistics normaliser.
+        seq: the test sequence.
+        seed_length: ``L``.
+        spread: ``None``: the offset is the seed window's mean. Else ``(D_y,)``
+            from :func:`window_mean_spread`: the departure ``d`` of the seed mean
+            from the training mean is shrunk to ``max(0, 1 − spread²/d²)·d``
+            (James–Stein), so a departure within what training windows show moves
+            nothing and a person's constant offset far beyond it is removed.
+    """
+    if seed_length < 1:
+        return norm
+    seed_mean = np.asarray(seq.y[:seed_length], dtype=np.float64).mean(axis=0)
+    if spread is None:
+        return dataclasses.replace(norm, y_mean=seed_mean)
+    d = seed_mean - norm.y_mean
+    with np.errstate(divide="ignore", invalid="ignore"):
+        keep = np.where(d != 0, np.maximum(0.0, 1.0 - spread**2 / d**2), 0.0)
+    return dataclasses.replace(norm, y_mean=norm.y_mean + keep * d)
+
+
 def is_derived_control(seq: Sequence) -> bool:
     """Whether ``seq.u`` is the root delta of its own outputs (thesis eq. 4.2).
 
@@ -428,6 +480,13 @@ def score_fitted(
     honest_units = scoring_normalisers(train, test, "honest")
     thesis_units = scoring_normalisers(train, test, "thesis")
     model_units = model_normalisers(train, test, scheme, proto.normalise_u)
+    centring = getattr(proto, "test_centring", None) or "training"
+    if centring != "training":
+        spread = window_mean_spread(train, L) if centring == "offset" else None
+        model_units = [
+            seed_centred(n, s, L, spread)
+            for n, s in zip(model_units, test, strict=True)
+        ]
 
     seq_scores: dict[str, list[Any]] = {k: [] for k in _SCALARS + ("mse_thesis",)}
     seq_scores["coverage"] = []

@@ -197,6 +197,9 @@ _SUITE_KEYS: dict[str, Any] = {
     "preset_seeds": dict,
     "train": dict,
     "custom_datasets": dict,
+    "restarts": int,
+    "k_step": int,
+    "test_centring": str,
 }
 LAG_MODES = ("dataset",)
 _BUDGET_KEYS = {f.name for f in dataclasses.fields(Budget)}
@@ -224,6 +227,13 @@ class Suite:
             presets' own lags everywhere.
         preset_seeds: preset → how many of the seed indices it runs (fewer than
             ``seeds``, for expensive presets; the tables' ``n`` shows it).
+        restarts: fit starts per task; the best training ELBO is kept
+            (:func:`rgp_zoo.bench.protocol.evaluate`; ``--restarts`` overrides).
+        k_step: also score ``k``-step-ahead forecasts (``None``: free simulation
+            only; system identification uses 50, as PR-SSM and EnVI).
+        test_centring: replaces the ``[protocol] test_centring`` of every preset
+            that leaves it unset (``"offset"`` for data of other people, see
+            :class:`~rgp_zoo.bench.presets.Protocol`); ``None``: the presets' own.
         custom_datasets: name → dataset defined by the suite itself from data
             files (``[custom_datasets.NAME]`` with ``kind = "amc"``: any CMU
             trials, :class:`~rgp_zoo.data.mocap.trials.AMCDatasetSpec`).
@@ -251,6 +261,9 @@ class Suite:
     lags: str | None = None
     preset_seeds: dict[str, int] = field(default_factory=dict)
     custom_datasets: dict[str, Any] = field(default_factory=dict)
+    restarts: int = 1
+    k_step: int | None = None
+    test_centring: str | None = None
     path: Path | None = None
 
     def seeds_for(self, preset: str) -> int:
@@ -284,6 +297,10 @@ class Suite:
         }
         if self.lags is not None:  # only when set: old task hashes stay valid
             out["lags"] = self.lags
+        if self.restarts != 1:
+            out["restarts"] = self.restarts
+        if self.k_step is not None:
+            out["k_step"] = self.k_step
         return out
 
     def restrict(self, pattern: str | None) -> Suite:
@@ -410,7 +427,7 @@ def parse_suite(
             f"{path or '<suite>'}: a suite needs 'presets' and 'datasets' "
             "(or [[grid]] tables)"
         )
-    for k in ("seeds", "num_paths"):
+    for k in ("seeds", "num_paths", "restarts", "k_step"):
         if k in data and data[k] < 1:
             raise SpecError(f"{where(path, text, k)}: {k} must be >= 1, got {data[k]}")
     if "horizon" in data and data["horizon"] < 1:
@@ -454,6 +471,13 @@ def parse_suite(
                 f"be an integer >= 1, got {v!r}"
             )
     custom = _custom_datasets(path, text, data.get("custom_datasets", {}))
+    from rgp_zoo.bench.presets import TEST_CENTRINGS
+
+    if data.get("test_centring", "training") not in TEST_CENTRINGS:
+        raise SpecError(
+            f"{where(path, text, 'test_centring')}: test_centring must be one of "
+            f"{list(TEST_CENTRINGS)}, got {data['test_centring']!r}"
+        )
     train = data.get("train", {})
     bad = set(train) - _BUDGET_KEYS
     if bad:
@@ -488,6 +512,9 @@ def parse_suite(
         lags=data.get("lags"),
         preset_seeds=dict(preset_seeds),
         custom_datasets=custom,
+        restarts=data.get("restarts", 1),
+        k_step=data.get("k_step"),
+        test_centring=data.get("test_centring"),
         path=path,
     )
 
@@ -680,6 +707,14 @@ def check_suite(
         changes = _lag_overrides(suite, arch, plan.datasets[d])
         if changes:
             preset = dataclasses.replace(preset, config={**preset.config, **changes})
+        if suite.test_centring and preset.protocol.test_centring is None:
+            preset = dataclasses.replace(
+                preset,
+                protocol=dataclasses.replace(
+                    preset.protocol, test_centring=suite.test_centring
+                ),
+            )
+            changes = {**changes, "test_centring": suite.test_centring}
         try:
             config = preset.build_config(arch)
             arch.check_data(plan.datasets[d].train, config)

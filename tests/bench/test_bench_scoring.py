@@ -357,3 +357,40 @@ def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
         np.mean([np.sqrt(m) for m in r.per_sequence["kstep_mse"]]), rel=1e-9
     )
     assert len(r.metrics["kstep_coverage"]) == len(LEVELS)
+
+
+def test_offset_centring_removes_a_new_persons_constant_offset_only() -> None:
+    from rgp_zoo.bench.protocol import seed_centred, window_mean_spread
+
+    train, test = _split()
+    L = 10
+    spread = window_mean_spread(train, L)
+    y = np.concatenate([np.asarray(s.y) for s in train])
+    assert spread[2] == 0.0 and spread[0] > 0.5  # the constant channel never strays
+    norm = Normaliser.fit(list(train), normalise_u=False)
+    same = seed_centred(norm, test[0], L, spread)
+    # a seed window of the same motion departs by about the training spread or
+    # less: the offset moves by a small fraction of a training std
+    assert np.all(np.abs(same.y_mean - norm.y_mean) < 0.5 * y.std(0) + 1e-12)
+    shifted = test[0].with_arrays(np.asarray(test[0].y) + [30.0, 0.0, 12.0])
+    moved = seed_centred(norm, shifted, L, spread)
+    assert moved.y_mean[0] == pytest.approx(norm.y_mean[0] + 30, abs=2.0)
+    assert moved.y_mean[2] == pytest.approx(norm.y_mean[2] + 12, abs=1e-9)
+    full = seed_centred(norm, shifted, L)  # "seed": the window mean itself
+    np.testing.assert_allclose(full.y_mean, np.asarray(shifted.y[:L]).mean(0))
+    np.testing.assert_array_equal(full.y_std, norm.y_std)  # scale from training
+
+
+def test_a_suite_sets_test_centring_for_presets_that_leave_it(tmp_path) -> None:  # noqa: ANN001
+    from bench_helpers import DOUBLES, write_preset, write_suite
+
+    from rgp_zoo.bench.spec import check_suite, load_suite
+
+    pdir = tmp_path / "p"
+    write_preset(pdir, "free")
+    suite_path = write_suite(tmp_path, presets=("free",), datasets=("sine",), seeds=1)
+    text = suite_path.read_text()
+    suite_path.write_text(text.replace("seeds = 1", 'seeds = 1\ntest_centring = "offset"'))
+    plan = check_suite(load_suite(suite_path), DOUBLES, preset_dirs=[pdir])
+    assert plan.pair_presets["free", "sine"].protocol.test_centring == "offset"
+    assert plan.overrides["free", "sine"] == {"test_centring": "offset"}

@@ -338,3 +338,34 @@ def test_quick_suite_resolves() -> None:
     plan = check_suite(load_suite("quick"))
     plan.raise_for_problems()
     assert len(plan.pairs) >= 6
+
+
+def test_restarts_k_step_and_custom_datasets_parse_and_enter_the_hash(tmp_path) -> None:  # noqa: ANN001
+    from rgp_zoo.bench.spec import parse_suite
+    from rgp_zoo.data.mocap.trials import AMCDatasetSpec
+
+    base = {"name": "s", "presets": ["p"], "datasets": ["d"]}
+    plain = parse_suite(dict(base))
+    more = parse_suite(
+        {
+            **base,
+            "restarts": 3,
+            "k_step": 50,
+            "custom_datasets": {
+                "d": {"kind": "amc", "train": ["35_01"], "test": ["02_01"]}
+            },
+        }
+    )
+    assert (more.restarts, more.k_step) == (3, 50)
+    assert isinstance(more.custom_datasets["d"], AMCDatasetSpec)
+    assert plain.hash != more.hash
+    assert "restarts" not in plain.evaluation()  # old task hashes stay valid
+    for bad, match in (
+        ({"restarts": 0}, "restarts must be >= 1"),
+        ({"k_step": 0}, "k_step must be >= 1"),
+        ({"custom_datasets": {"d": {"kind": "bvh"}}}, "kind must be"),
+        ({"custom_datasets": {"d": {"kind": "amc", "train": ["x"], "test": ["35_01"]}}},
+         "SS_TT"),
+    ):
+        with pytest.raises(SpecError, match=match):
+            parse_suite({**base, **bad})
