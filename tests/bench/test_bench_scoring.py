@@ -390,7 +390,9 @@ def test_a_suite_sets_test_centring_for_presets_that_leave_it(tmp_path) -> None:
     write_preset(pdir, "free")
     suite_path = write_suite(tmp_path, presets=("free",), datasets=("sine",), seeds=1)
     text = suite_path.read_text()
-    suite_path.write_text(text.replace("seeds = 1", 'seeds = 1\ntest_centring = "offset"'))
+    suite_path.write_text(
+        text.replace("seeds = 1", 'seeds = 1\ntest_centring = "offset"')
+    )
     plan = check_suite(load_suite(suite_path), DOUBLES, preset_dirs=[pdir])
     assert plan.pair_presets["free", "sine"].protocol.test_centring == "offset"
     assert plan.overrides["free", "sine"] == {"test_centring": "offset"}
