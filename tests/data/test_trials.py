@@ -82,3 +82,27 @@ def test_a_subject_whose_channels_differ_is_refused(data_dir, monkeypatch) -> No
     spec = AMCDatasetSpec(name="d", train=["35_01"], test=["02_01"])
     with pytest.raises(ChannelOrderError, match=r"'02_01': channel 6 is"):
         load_amc_dataset(spec, data_dir)
+
+
+def test_catalogue_trials_join_the_test_set_when_present(data_dir) -> None:  # noqa: ANN001
+    from rgp_zoo.data.mocap.trials import CATALOGUES
+
+    assert "02_01" in CATALOGUES["cmu_walks"] and "35_17" not in CATALOGUES["cmu_walks"]
+    spec = AMCDatasetSpec(
+        name="x", train=["35_01"], test=["35_05"], test_if_present="cmu_walks"
+    )
+    present = spec.present_extras(data_dir)
+    assert "02_01" in present  # another person's walk
+    assert not any(t.startswith("35_") for t in present)  # the training subject's
+    assert all((data_dir / "cmu" / f"subject{t[:2]}" / f"{t}.amc").is_file()
+               for t in present)
+    ds = load_amc_dataset(
+        AMCDatasetSpec(name="x", train=["35_01"], test=["35_05"],
+                       test_if_present=["02_01", "07_01"]),
+        data_dir,
+    )
+    assert ds.test.names[:2] == ("35_05", "02_01")
+    with pytest.raises(TrialSpecError, match="unknown catalogue"):
+        AMCDatasetSpec(
+            name="x", train=["35_01"], test=["35_05"], test_if_present="runs"
+        )

@@ -37,6 +37,7 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 
 __all__ = [
     "AMCDatasetSpec",
+    "CATALOGUES",
     "ChannelOrderError",
     "TrialSpecError",
     "fetch_amc_dataset",
@@ -46,6 +47,26 @@ __all__ = [
 ]
 
 _TRIAL = re.compile(r"^(\d{1,3})_(\d{1,3})$")
+
+
+def _trials(subject: int, numbers: Iterable[int]) -> tuple[str, ...]:
+    return tuple(f"{subject:02d}_{n:02d}" for n in numbers)
+
+
+# Plain walking trials of the CMU database (its index's descriptions: "walk"),
+# for cross-subject tests on whatever of them a data folder holds.
+CATALOGUES: dict[str, tuple[str, ...]] = {
+    "cmu_walks": (
+        *_trials(2, (1, 2)),
+        *_trials(5, (1,)),
+        *_trials(6, (1,)),
+        *_trials(7, range(1, 12)),
+        *_trials(8, range(1, 12)),
+        *_trials(12, range(1, 4)),
+        *_trials(35, (*range(1, 13), 15, 16, *range(28, 35))),
+        *_trials(38, (1, 2)),
+    ),
+}
 
 
 class TrialSpecError(ValueError):
@@ -87,6 +108,11 @@ class AMCDatasetSpec:
         label: the class label of every sequence (``None``: unlabelled).
         unwrap: unwrap Euler angles in time.
         description: one line (default: generated from the lists).
+        test_if_present: trials added to ``test`` when their AMC file (and
+            their subject's ASF) is in the data folder and they are not in
+            ``train``/``test``: a list, or the name of a catalogue
+            (:data:`CATALOGUES`, e.g. ``"cmu_walks"``), of which only the
+            trials of subjects absent from ``train`` are taken (other people).
     """
 
     name: str
@@ -96,8 +122,21 @@ class AMCDatasetSpec:
     label: str | None = None
     unwrap: bool = True
     description: str = ""
+    test_if_present: tuple[str, ...] | str = ()
 
     def __post_init__(self) -> None:
+        extra = self.test_if_present
+        if isinstance(extra, str):
+            if extra not in CATALOGUES:
+                raise TrialSpecError(
+                    f"dataset {self.name!r}: unknown catalogue {extra!r} in "
+                    f"test_if_present; known: {sorted(CATALOGUES)}"
+                )
+            own = {parse_trial(t)[0] for t in self.train}
+            extra = [t for t in CATALOGUES[extra] if parse_trial(t)[0] not in own]
+        object.__setattr__(self, "test_if_present", tuple(str(t) for t in extra))
+        for t in self.test_if_present:
+            parse_trial(t)
         for key in ("train", "test"):
             value = getattr(self, key)
             if isinstance(value, str) or not isinstance(value, Iterable):
@@ -136,7 +175,22 @@ class AMCDatasetSpec:
         return {
             "kind": "amc", "train": list(self.train), "test": list(self.test),
             "every": self.every, "label": self.label, "unwrap": self.unwrap,
+            **({"test_if_present": list(self.test_if_present)}
+               if self.test_if_present else {}),
         }
+
+    def present_extras(self, root: Path) -> tuple[str, ...]:
+        """The ``test_if_present`` trials whose files are under ``root``."""
+        named = {*self.train, *self.test}
+        out = []
+        for t in self.test_if_present:
+            s, n = parse_trial(t)
+            folder = root / "cmu" / f"subject{s:02d}"
+            if t in named or not (folder / f"{s:02d}.asf").is_file():
+                continue
+            if (folder / f"{s:02d}_{n:02d}.amc").is_file():
+                out.append(t)
+        return tuple(out)
 
     @classmethod
     def from_table(cls, name: str, table: dict[str, Any]) -> AMCDatasetSpec:
@@ -145,7 +199,10 @@ class AMCDatasetSpec:
         Raises:
             TrialSpecError: unknown keys, a kind other than ``"amc"``, bad values.
         """
-        allowed = {"kind", "train", "test", "every", "label", "unwrap", "description"}
+        allowed = {
+            "kind", "train", "test", "every", "label", "unwrap", "description",
+            "test_if_present",
+        }
         unknown = set(table) - allowed
         if unknown:
             raise TrialSpecError(
@@ -224,7 +281,7 @@ def load_amc_dataset(spec: AMCDatasetSpec, data_dir: str | Path | None = None) -
     root = resolve_data_dir(data_dir)
     skeletons: dict[str, Any] = {}
     train = _sequences(root, spec.train, spec, skeletons)
-    test = _sequences(root, spec.test, spec, skeletons)
+    test = _sequences(root, (*spec.test, *spec.present_extras(root)), spec, skeletons)
     check_channels(train[0], [*train[1:], *test])
     first = f"{parse_trial(spec.train[0])[0]:02d}"
     return Dataset(
