@@ -156,6 +156,13 @@ def model_normalisers(
     return out
 
 
+# departures of a seed window's mean within this many training spreads are read as
+# motion, not as a person's offset. narx_mocap, seed 0, honest MSE on 35_05-08 /
+# 02_01: training centring 0.449 0.438 0.458 0.689 / 18.5; 1 spread 0.532 0.666
+# 0.600 0.787 / 3.61; 3 spreads 0.449 0.438 0.458 0.693 / 3.64
+OFFSET_SPREADS = 3.0
+
+
 def window_mean_spread(train: SequenceBatch, seed_length: int) -> np.ndarray:
     """How far a seed window's mean strays from the training mean, per channel.
 
@@ -193,9 +200,10 @@ def seed_centred(
         seed_length: ``L``.
         spread: ``None``: the offset is the seed window's mean. Else ``(D_y,)``
             from :func:`window_mean_spread`: the departure ``d`` of the seed mean
-            from the training mean is shrunk to ``max(0, 1 − spread²/d²)·d``
-            (James–Stein), so a departure within what training windows show moves
-            nothing and a person's constant offset far beyond it is removed.
+            from the training mean is shrunk to ``max(0, 1 − (k·spread)²/d²)·d``
+            with ``k =`` :data:`OFFSET_SPREADS`, so a departure within what
+            training windows show moves nothing and a person's constant offset
+            far beyond it is removed.
     """
     if seed_length < 1:
         return norm
@@ -203,8 +211,9 @@ def seed_centred(
     if spread is None:
         return dataclasses.replace(norm, y_mean=seed_mean)
     d = seed_mean - norm.y_mean
+    bound = OFFSET_SPREADS * np.asarray(spread, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        keep = np.where(d != 0, np.maximum(0.0, 1.0 - spread**2 / d**2), 0.0)
+        keep = np.where(d != 0, np.maximum(0.0, 1.0 - bound**2 / d**2), 0.0)
     return dataclasses.replace(norm, y_mean=norm.y_mean + keep * d)
 
 
