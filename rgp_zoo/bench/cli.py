@@ -8,13 +8,23 @@ Commands::
         [--scheduler tcp://HOST:PORT] [--scheduler-timeout S] [--keep-going]
         [--retry-failed] [--timeout S] [--data-dir DIR] [--presets-dir DIR]
         [--float32] [--compile-profile xla|balanced|fast-compile] [--no-progress]
+        [--allow-dirty]
     python -m rgp_zoo.bench report DIR... [--docs docs/results] [--check] [--no-plots]
     python -m rgp_zoo.bench list [suites|presets|datasets|metrics]
 
 Exit codes: 0 success; 1 a task failed or diverged (``run`` without
-``--keep-going``) or ``report --check`` found drift; 2 bad input (unknown or
-malformed suite/preset/dataset/metric, missing data, unreachable scheduler,
-incompatible results folder); 124 a task hung in native code (local executor).
+``--keep-going``) or ``report --check`` found drift; 2 bad input (a usage
+error such as ``--jobs 0``, ``--seeds 0`` or ``--timeout 0``, reported by
+argparse; unknown or malformed suite/preset/dataset/metric, missing data,
+unreachable scheduler, an ``--out`` that is a file or cannot be created, a results
+folder that is incompatible, corrupt or in use by another run, committed results
+from a dirty tree); 124 a task hung in native code (local executor).
+
+``run`` into ``benchmarks/results/`` (committed results) needs a clean git tree
+unless ``--allow-dirty`` (:func:`rgp_zoo.bench.provenance.check_clean_output`).
+``report --check --no-plots`` compares the Markdown only: a page matches when
+it equals what ``report`` writes with or without its plots, and image files
+are not looked for.
 
 Float64 is switched on here, at program entry (``--float32`` keeps JAX's default),
 and so is the XLA compile profile (:func:`rgp_zoo.runtime.set_compile_profile`).
@@ -23,6 +33,7 @@ and so is the XLA compile profile (:func:`rgp_zoo.runtime.set_compile_profile`).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import warnings
@@ -31,6 +42,32 @@ from pathlib import Path
 from rgp_zoo.runtime import COMPILE_PROFILES
 
 __all__ = ["main"]
+
+
+def _positive_int(text: str) -> int:
+    """An integer ≥ 1 (argparse type: a bad value is a usage error, exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer >= 1, got {text!r}"
+        ) from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    """A finite number of seconds > 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected seconds > 0, got {text!r}"
+        ) from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text}")
+    return value
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -44,7 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--out", default=None, help="results folder (default bench-results/<suite>)"
     )
-    r.add_argument("--seeds", type=int, default=None, help="override the seed count")
+    r.add_argument(
+        "--seeds", type=_positive_int, default=None, help="override the seed count"
+    )
     r.add_argument(
         "--only",
         default=None,
@@ -53,7 +92,7 @@ def _parser() -> argparse.ArgumentParser:
         "'narx_*' or '*/sine' (results.nc still covers the whole suite: the "
         "others are reused or missing)",
     )
-    r.add_argument("--jobs", type=int, default=1, help="parallel tasks")
+    r.add_argument("--jobs", type=_positive_int, default=1, help="parallel tasks")
     r.add_argument(
         "--executor",
         choices=("local", "process", "dask"),
@@ -68,7 +107,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--scheduler-timeout",
-        type=float,
+        type=_positive_seconds,
         default=10.0,
         metavar="S",
         help="seconds to wait for --scheduler (default 10)",
@@ -85,10 +124,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--timeout",
-        type=float,
+        type=_positive_seconds,
         default=None,
         metavar="S",
-        help="per-task wall-clock limit (default: the suite's)",
+        help="per-task wall-clock limit (default: the suite's); a task that "
+        "failed at a shorter limit is re-run",
     )
     r.add_argument("--data-dir", default=None, help="dataset folder")
     r.add_argument(
@@ -107,6 +147,12 @@ def _parser() -> argparse.ArgumentParser:
         "fast-compile for short fits; docs/performance.md, Compile options)",
     )
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    r.add_argument(
+        "--allow-dirty",
+        action="store_true",
+        help="write under benchmarks/results/ (committed results) although the git "
+        "tree has uncommitted changes (scratch output; records say +dirty)",
+    )
     r.add_argument("--registries", default=None, help=argparse.SUPPRESS)
 
     rep = sub.add_parser("report", help="write docs tables/plots from results")
@@ -141,20 +187,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from rgp_zoo.bench.executors import make_executor
+    from rgp_zoo.bench.provenance import check_clean_output, command_line
     from rgp_zoo.bench.report import format_table_console
     from rgp_zoo.bench.runner import run_suite
     from rgp_zoo.bench.spec import check_suite, load_suite
-    from rgp_zoo.bench.store import read_results
+    from rgp_zoo.bench.store import check_output_folder, read_results
 
     t0 = time.perf_counter()
     regs = _registries(args.registries)
     suite = load_suite(args.suite)
     if args.seeds is not None:
-        if args.seeds < 1:
-            raise SystemExit("--seeds must be >= 1")
         suite = dataclasses.replace(suite, seeds=args.seeds)
     out = Path(args.out or Path("bench-results") / suite.name)
-    suite.restrict(args.only)  # fail fast on a pattern that matches nothing
+    # fail fast, before any data is loaded
+    check_output_folder(out)
+    check_clean_output(out, allow_dirty=args.allow_dirty)
+    suite.restrict(args.only)  # a pattern that matches nothing
     plan = check_suite(
         suite, regs, preset_dirs=args.presets_dir, data_dir=args.data_dir
     )
@@ -184,6 +232,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         svi_progress=show and kind == "local" and sys.stderr.isatty(),
         timeout_override=args.timeout,
         only=args.only,
+        command=command_line(args.argv),
+        allow_dirty=args.allow_dirty,
     )
     ds = read_results(out)
     print(format_table_console(ds))
@@ -296,12 +346,13 @@ def main(argv: list[str] | None = None) -> int:
     rgp_zoo.limit_blas_threads(1)  # before any factorisation (docs/performance.md)
     rgp_zoo.tune_allocator()  # keep freed buffers mapped: half a mocap step (same page)
     args = _parser().parse_args(argv or ["run"])
+    args.argv = argv  # the command as typed, for provenance
     if args.command == "run" and not getattr(args, "float32", False):
         rgp_zoo.enable_x64()
     if args.command == "run":
         try:  # before JAX's backend starts
             rgp_zoo.set_compile_profile(args.compile_profile)
-        except RuntimeError as exc:  # main() called from a program that computed already
+        except RuntimeError as exc:  # main() called after a program computed
             warnings.warn(f"{exc}; running with the XLA options in force", stacklevel=2)
         rgp_zoo.enable_compilation_cache()  # workers load steps compiled before
     try:

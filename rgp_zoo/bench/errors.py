@@ -4,8 +4,12 @@ from __future__ import annotations
 
 __all__ = [
     "BenchError",
+    "DirtyTreeError",
     "PresetError",
+    "ResultsCorruptError",
+    "ResultsFolderError",
     "ResultsFormatError",
+    "ResultsLockedError",
     "SchedulerUnreachableError",
     "SpecError",
     "TaskTimeoutError",
@@ -51,6 +55,25 @@ class UnmetRequirementsError(BenchError):
 
 class ResultsFormatError(BenchError):
     """A results folder was written by an incompatible harness version."""
+
+
+class ResultsCorruptError(BenchError):
+    """A results file is truncated, unreadable, or differs from its recorded hash.
+
+    The message starts with the file's path and says what is wrong with it.
+    """
+
+
+class ResultsFolderError(BenchError, OSError):
+    """The results folder (``--out``) cannot be created or is not a folder."""
+
+
+class ResultsLockedError(BenchError):
+    """Another run holds the results folder's lock (the message names its pid)."""
+
+
+class DirtyTreeError(BenchError):
+    """A run would write committed results from a git tree with uncommitted changes."""
 
 
 class SchedulerUnreachableError(BenchError, ConnectionError):

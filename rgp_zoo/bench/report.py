@@ -11,7 +11,9 @@ folder, ``docs/results/<suite>.md`` and PNGs in ``docs/results/<suite>/``, and
   says so), the best mean per column in **bold** by the metric's orientation
   (lower / higher / closest to the nominal level for coverage);
 * a provenance line above every table (package version, commit, date, machine,
-  device, precision, and the command that produced the results);
+  device, precision, and the command that produced the results; when the
+  table's tasks came from several commands or commits — ``--only`` passes,
+  resumes — each of them, with its commit and task count);
 * failed, diverged and skipped tasks listed under the table, with their error;
 * where presets carry the thesis's numbers, a per-test-sequence comparison, and
   for CMU walk/run the thesis's Tables 4.1 and 4.2 with honest scores and foot
@@ -30,8 +32,14 @@ folder, ``docs/results/<suite>.md`` and PNGs in ``docs/results/<suite>/``, and
 ``--check`` renders the Markdown (pages and index) again from the committed
 results and fails if the committed pages differ or reference an image that is
 missing (PNG bytes depend on the matplotlib build, so their content is not
-compared). Everything in a page comes from ``results.nc`` and ``summaries/``,
-so the output is a pure function of committed files.
+compared); with ``--no-plots`` only the Markdown is compared, against the page
+as ``report`` writes it with its plots (or without, for a page written with
+``--no-plots``), and images are not looked for. Everything in a page comes from
+``results.nc`` and ``summaries/``, so the output is a pure function of committed
+files; before rendering, the folder's task records and the summaries they list
+are verified (:func:`rgp_zoo.bench.store.verify_folder`), and a truncated,
+unreadable or altered file raises
+:class:`~rgp_zoo.bench.errors.ResultsCorruptError` naming it.
 """
 
 from __future__ import annotations
@@ -46,8 +54,9 @@ from pathlib import Path
 
 import numpy as np
 
+from rgp_zoo.bench.errors import ResultsCorruptError
 from rgp_zoo.bench.spec import Column, column
-from rgp_zoo.bench.store import read_results
+from rgp_zoo.bench.store import read_results, verify_folder
 
 __all__ = [
     "CheckResult",
@@ -135,16 +144,65 @@ def _cell(mean: float, se: float, n: int, n_row: int) -> str:
     return text
 
 
-def _provenance_line(ds) -> str:  # noqa: ANN001
+def _short(commit: str) -> str:
+    return commit[:12] + ("+dirty" if commit.endswith("+dirty") else "")
+
+
+def _contributors(ds, di: int | None) -> list[tuple[str, str, int]]:  # noqa: ANN001
+    """(command, commit, tasks) behind one dataset's (``None``: all) finished tasks.
+
+    Oldest first (the order of the file's ``commands`` attribute); ``[]`` for a
+    results file whose records do not name their command (older harness).
+    """
+    if "command" not in ds.data_vars:
+        return []
+    cut = slice(None) if di is None else slice(di, di + 1)
+    status = ds["status"].values[:, cut, :]
+    ran = np.isin(status, ["ok", "failed", "diverged"])
+    pairs = zip(
+        ds["command"].values[:, cut, :][ran],
+        ds["commit"].values[:, cut, :][ran],
+        strict=True,
+    )
+    counts: dict[tuple[str, str], int] = {}
+    for cmd, commit in pairs:
+        key = (str(cmd), str(commit))
+        counts[key] = counts.get(key, 0) + 1
+    order = {
+        (c.get("command", ""), c.get("commit", "")): k
+        for k, c in enumerate(_attr_json(ds, "commands", []))
+    }
+    keys = sorted(counts, key=lambda k: (order.get(k, len(order)), k))
+    return [(cmd, commit, counts[cmd, commit]) for cmd, commit in keys]
+
+
+def _provenance_line(ds, di: int | None = None) -> str:  # noqa: ANN001
+    """The line above a table; ``di``: its dataset (``None``: every dataset).
+
+    One command and commit (or a file from an older harness, which recorded
+    only the last command): the single-command line. Several: each command
+    with its commit and how many of the table's tasks it produced.
+    """
     a = ds.attrs
     commit = str(a.get("commit", "unknown"))
-    short = commit[:12] + ("+dirty" if commit.endswith("+dirty") else "")
-    return (
-        f"_Provenance: rgp_zoo {a.get('rgp_zoo_version', '?')}, commit `{short}`, "
-        f"{a.get('created', '?')}, {a.get('machine', '?')}, "
+    command = str(a.get("command", "?"))
+    who = _contributors(ds, di)
+    if len(who) == 1:
+        command, commit = who[0][0] or command, who[0][1] or commit
+    head = (
+        f"_Provenance: rgp_zoo {a.get('rgp_zoo_version', '?')}, "
+        + ("" if len(who) > 1 else f"commit `{_short(commit)}`, ")
+        + f"{a.get('created', '?')}, {a.get('machine', '?')}, "
         f"{a.get('device', '?')}, {a.get('float_precision', '?')}; "
-        f"command: `{a.get('command', '?')}`_"
     )
+    if len(who) <= 1:
+        return head + f"command: `{command}`_"
+    parts = [
+        (f"`{cmd}`" if cmd else "a command not recorded (older harness)")
+        + f" at commit `{_short(c) or 'unknown'}` ({n} task{'s' * (n != 1)})"
+        for cmd, c, n in who
+    ]
+    return head + f"tasks from {len(who)} commands: " + "; ".join(parts) + "_"
 
 
 def _groups(ds) -> dict[str, list[str]]:  # noqa: ANN001
@@ -381,7 +439,7 @@ def render_markdown(  # noqa: ANN201
         for d in datasets:
             di = [str(x) for x in ds["dataset"].values].index(d)
             presets, keep, n_row, cells, bold = _table_rows(ds, di, cols)
-            out += [f"### {d}", "", _provenance_line(ds), ""]
+            out += [f"### {d}", "", _provenance_line(ds, di), ""]
             if not keep:
                 out += ["No finished tasks.", ""]
             else:
@@ -742,6 +800,9 @@ def load_summaries(root: str | Path, ds) -> dict[tuple[str, str], object]:  # no
     Args:
         root: the results folder (its ``summaries/`` subfolder is read).
         ds: its ``results.nc`` Dataset (only ``ok`` tasks are used).
+
+    Raises:
+        ResultsCorruptError: a summary does not open.
     """
     from rgp_zoo.bench.store import task_file_stem
     from rgp_zoo.bench.summary import read_summary
@@ -755,7 +816,13 @@ def load_summaries(root: str | Path, ds) -> dict[tuple[str, str], object]:  # no
         for di, d in enumerate(ds["dataset"].values):
             f = folder / f"{task_file_stem(str(p), str(d), 0)}.nc"
             if status[pi, di, 0] == "ok" and f.is_file():
-                out[str(p), str(d)] = read_summary(f)
+                try:
+                    out[str(p), str(d)] = read_summary(f)
+                except Exception as exc:  # noqa: BLE001 - any reader failure
+                    raise ResultsCorruptError(
+                        f"{f}: truncated or not a netCDF file "
+                        f"({type(exc).__name__}: {exc})"
+                    ) from None
     return out
 
 
@@ -1104,23 +1171,35 @@ def report(
     With ``check``, nothing is written: a page or index that differs from what
     the results produce, or an image the page references but ``docs`` lacks,
     is reported as drift (PNG bytes depend on the matplotlib build, so their
-    content is not compared).
+    content is not compared). With ``check`` and not ``plots``, only the
+    Markdown is compared: a page that references images against the page with
+    its plots, any other against the page without; images are not looked for.
+
+    Raises:
+        ResultsCorruptError: a results file, task record or summary of a folder
+            is truncated, unreadable or differs from its recorded hash.
     """
     docs = Path(docs)
     result = CheckResult()
     pages = _generated_pages(docs)
     for d in dirs:
         ds = read_results(d)
+        if Path(d).is_dir():
+            verify_folder(d)
         suite = str(ds.attrs.get("suite", Path(d).name))
         page = docs / f"{suite}.md"
-        summaries = load_summaries(d, ds) if plots else {}
-        text = render_markdown(ds, images=suite if plots else None, summaries=summaries)
+        old = page.read_text(encoding="utf-8") if page.is_file() else ""
+        # --check --no-plots: the Markdown as the committed page was written
+        images = plots or (check and bool(_IMAGE.search(old)))
+        summaries = load_summaries(d, ds) if images else {}
+        text = render_markdown(
+            ds, images=suite if images else None, summaries=summaries
+        )
         pages[suite] = text
         if check:
-            old = page.read_text(encoding="utf-8") if page.is_file() else ""
             if old != text:
                 result.drifted.append(_drift(page, old, text, str(d)))
-            for ref in _IMAGE.findall(text):
+            for ref in _IMAGE.findall(text) if plots else []:
                 if not (docs / ref).is_file():
                     result.drifted.append(
                         (page, f"{page} shows {ref}, which is not in {docs}")

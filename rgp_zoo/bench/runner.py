@@ -156,6 +156,7 @@ def base_record(payload: TaskPayload) -> dict[str, Any]:
         "seed_length": payload.preset.protocol.seed_length,
         "levels": list(payload.levels),
         "commit": payload.commit,
+        "timeout_s": payload.timeout_s,
         "status": "failed",
         "error": "",
         "traceback": "",
@@ -307,7 +308,7 @@ def _backfill_summaries(
     say: Callable[[str], None],
 ) -> None:
     """Summaries for finished seed-0 tasks that have samples but none (older runs)."""
-    from rgp_zoo.bench.summary import read_samples, write_summary
+    from rgp_zoo.bench.summary import read_samples
 
     for (p, d, s), rec in records.items():
         if rec.get("status") != "ok" or d not in contexts or s != 0:
@@ -322,8 +323,39 @@ def _backfill_summaries(
         except Exception:  # noqa: BLE001 - an unreadable sample file: no plot
             continue
         summary = _summary(samples, rec, contexts[d], say)
-        if summary is not None:
-            write_summary(summary, store.summary_path(p, d, s))
+        if summary is not None:  # the record is re-sealed with the summary's hash
+            records[p, d, s] = store.attach_summary(rec, summary)
+
+
+def _timed_out_under_shorter_limit(rec: dict, timeout_s: float) -> bool:
+    """A stored task that failed at its wall-clock limit, shorter than the new one."""
+    limit = rec.get("timeout_s")
+    return (
+        rec.get("status") == "failed"
+        and str(rec.get("error", "")).startswith("TaskTimeoutError")
+        and isinstance(limit, int | float)
+        and timeout_s > limit
+    )
+
+
+def _merge_stored(
+    store: ResultStore,
+    payloads: list[TaskPayload],
+    records: dict[tuple[str, str, int], dict],
+) -> None:
+    """Add the intact records on disk that match a payload but are not in ``records``.
+
+    ``results.nc`` then reflects the folder, not only what this run saw at its
+    start (e.g. tasks another writer stored meanwhile).
+    """
+    for pl in payloads:
+        t = pl.task
+        key = (t.preset, t.dataset, t.seed_index)
+        if key in records:
+            continue
+        rec = store.load(*key)
+        if rec is not None and rec.get("task_hash") == pl.task_hash:
+            records[key] = rec
 
 
 def build_payloads(
@@ -392,13 +424,19 @@ def run_suite(
     provenance: dict[str, Any] | None = None,
     echo: Callable[[str], None] | None = None,
     only: str | None = None,
+    command: str | None = None,
+    allow_dirty: bool = False,
 ) -> RunSummary:
     """Run (or resume) every task of ``plan`` into the results folder ``out``.
 
     ``results.nc`` always covers the whole suite: with ``only`` (a glob over
     ``preset/dataset``, the preset or the dataset, as ``--only``) just the matching
     unfinished tasks run, the other finished ones are reused and the rest are
-    ``missing`` — so a long suite can be filled in pass by pass.
+    ``missing`` — so a long suite can be filled in pass by pass. ``results.nc`` is
+    built from every intact record on disk whose hash matches the plan, not only
+    this run's. The folder is locked for the run (one run per folder); a stored
+    record that fails its integrity checks is re-run, and so is a task that
+    failed at its wall-clock limit when the limit is now longer.
 
     Args:
         plan: from :func:`rgp_zoo.bench.spec.check_suite` (problems raise here).
@@ -415,17 +453,22 @@ def run_suite(
         provenance: attrs for ``results.nc`` (default: collected here).
         echo: where status lines go (default: the bar's ``write``).
         only: restrict which tasks run (see above).
+        command: the command line stored in each new record and the lock file
+            (default: the ``command`` of ``provenance``, else from ``sys.argv``).
+        allow_dirty: write under ``benchmarks/results/`` from a dirty tree.
 
     Returns:
         The :class:`RunSummary`.
 
     Raises:
         SpecError: ``only`` matches no pair of the suite.
+        DirtyTreeError: ``out`` holds committed results and the tree is dirty.
+        ResultsLockedError: another run holds ``out``.
     """
     from tqdm.auto import tqdm
 
     from rgp_zoo.bench import executors as ex
-    from rgp_zoo.bench.provenance import git_commit
+    from rgp_zoo.bench.provenance import check_clean_output, command_line, git_commit
     from rgp_zoo.bench.provenance import provenance as collect
 
     plan.raise_for_problems()
@@ -434,126 +477,152 @@ def run_suite(
     if timeout_override is not None:
         suite = dataclasses.replace(suite, task_timeout_s=float(timeout_override))
         plan = dataclasses.replace(plan, suite=suite)
-    store = ResultStore(out, suite.name)
+    run_command = command or (provenance or {}).get("command") or command_line()
+    selected = set(suite.restrict(only).pairs()) if only else None
+    check_clean_output(out, allow_dirty=allow_dirty)
     executor = executor or ex.LocalExecutor()
+    commit = git_commit()
     payloads = build_payloads(
         plan,
         registries=registries,
         x64=x64,
         svi_progress=svi_progress,
-        commit=git_commit(),
+        commit=commit,
     )
     summary = RunSummary(skipped=list(plan.skipped))
     records: dict[tuple[str, str, int], dict] = {}
     pending: list[TaskPayload] = []
-    for pl in payloads:
-        t = pl.task
-        old = store.load(t.preset, t.dataset, t.seed_index)
-        if (
-            old is not None
-            and old.get("task_hash") == pl.task_hash
-            and (old["status"] == "ok" or not retry_failed)
-        ):
-            records[(t.preset, t.dataset, t.seed_index)] = old
-            summary.reused.append(old)
-        else:
-            pending.append(pl)
-    if only:
-        selected = set(suite.restrict(only).pairs())
-        pending = [pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected]
+    longer: list[str] = []
+    store = ResultStore(out, suite.name, command=run_command)
+    with store:  # the folder's lock, held until the results are written
+        for pl in payloads:
+            t = pl.task
+            old = store.load(t.preset, t.dataset, t.seed_index)
+            if (
+                old is not None
+                and old.get("task_hash") == pl.task_hash
+                and (old["status"] == "ok" or not retry_failed)
+                and not _timed_out_under_shorter_limit(old, pl.timeout_s)
+            ):
+                records[(t.preset, t.dataset, t.seed_index)] = old
+                summary.reused.append(old)
+            else:
+                if old is not None and _timed_out_under_shorter_limit(
+                    old, pl.timeout_s
+                ):
+                    longer.append(
+                        f"[retry] {t.key}: failed at the {old['timeout_s']:g} s limit; "
+                        f"the limit is now {pl.timeout_s:g} s"
+                    )
+                pending.append(pl)
+        if selected is not None:
+            pending = [
+                pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected
+            ]
 
-    bar = tqdm(
-        total=len(pending),
-        desc=f"{suite.name}",
-        unit="task",
-        disable=not progress or not pending,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
-    say = echo or (lambda s: bar.write(s, file=sys.stderr))
-    for p, d, reason in plan.skipped:
-        say(f"[skipped] {p}/{d}: {reason}")
-    if summary.reused:
-        n_bad = sum(r["status"] != "ok" for r in summary.reused)
-        say(
-            f"{len(summary.reused)} task(s) already finished in {out} (reused"
-            + (
-                f"; {n_bad} of them failed — --retry-failed re-runs them)"
-                if n_bad
-                else ")"
+        bar = tqdm(
+            total=len(pending),
+            desc=f"{suite.name}",
+            unit="task",
+            disable=not progress or not pending,
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
+        say = echo or (lambda s: bar.write(s, file=sys.stderr))
+        for p, d, reason in plan.skipped:
+            say(f"[skipped] {p}/{d}: {reason}")
+        for why in store.rejected:
+            say(f"[corrupt] {why}; the task is re-run")
+        for line in longer:
+            say(line)
+        if summary.reused:
+            n_bad = sum(r["status"] != "ok" for r in summary.reused)
+            say(
+                f"{len(summary.reused)} task(s) already finished in {out} (reused"
+                + (
+                    f"; {n_bad} of them failed — --retry-failed re-runs them)"
+                    if n_bad
+                    else ")"
+                )
             )
-        )
-    stop = {"flag": False}
+        stop = {"flag": False}
 
-    from rgp_zoo.bench.summary import summary_context
+        from rgp_zoo.bench.summary import summary_context
 
-    contexts = {d: summary_context(ds) for d, ds in plan.datasets.items()}
+        contexts = {d: summary_context(ds) for d, ds in plan.datasets.items()}
 
-    def on_done(payload: TaskPayload, rec: dict, samples: dict | None) -> bool:
-        t = payload.task
-        forecast = None
-        if samples and rec["status"] == "ok" and t.seed_index == 0:
-            forecast = _summary(samples, rec, contexts[t.dataset], say)
-        store.write(rec, samples, forecast)
-        records[(t.preset, t.dataset, t.seed_index)] = rec
-        summary.ran.append(rec)
-        say(_status_line(rec))
-        bar.update(1)
-        if rec["status"] != "ok" and not keep_going:
-            stop["flag"] = True
-        return not stop["flag"]
+        def on_done(payload: TaskPayload, rec: dict, samples: dict | None) -> bool:
+            t = payload.task
+            rec.update(command=run_command, dirty=commit.endswith("+dirty"))
+            forecast = None
+            if samples and rec["status"] == "ok" and t.seed_index == 0:
+                forecast = _summary(samples, rec, contexts[t.dataset], say)
+            store.write(rec, samples, forecast)
+            records[(t.preset, t.dataset, t.seed_index)] = rec
+            summary.ran.append(rec)
+            say(_status_line(rec))
+            bar.update(1)
+            if rec["status"] != "ok" and not keep_going:
+                stop["flag"] = True
+            return not stop["flag"]
 
-    try:
-        if pending:
-            executor.run(pending, on_done)
-    finally:
-        bar.close()
-        _backfill_summaries(store, records, contexts, say)
-        summary.stopped_early = stop["flag"] and len(summary.ran) < len(pending)
-        attrs = dict(provenance or collect())
-        attrs.update(
-            suite=suite.name,
-            suite_hash=suite.hash,
-            suite_file=str(suite.path.name if suite.path else ""),
-            suite_description=suite.description,
-            metrics=list(suite.metrics),
-            preset_config_hashes=plan.config_hashes,
-            preset_descriptions={p: pr.description for p, pr in plan.presets.items()},
-            preset_configs={
-                p: plan.presets[p].resolved(plan.architectures[p], suite.budget)
-                for p in plan.presets
-            },
-            thesis={p: pr.thesis for p, pr in plan.presets.items() if pr.thesis},
-            thesis_tables={
-                p: pr.thesis_tables
-                for p, pr in plan.presets.items()
-                if pr.thesis_tables
-            },
-            seed_length={p: pr.protocol.seed_length for p, pr in plan.presets.items()},
-            normalisation={
-                p: pr.protocol.normalisation for p, pr in plan.presets.items()
-            },
-            num_paths=suite.num_paths,
-        )
-        if suite.preset_seeds:
-            attrs["preset_seeds"] = {
-                p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)
-            }
-        if plan.overrides:
-            attrs["config_overrides"] = {
-                f"{p}/{d}": ch for (p, d), ch in sorted(plan.overrides.items())
-            }
-        ds = assemble(
-            records,
-            presets=list(suite.presets),
-            datasets=list(suite.datasets),
-            seeds=suite.seeds,
-            levels=suite.levels,
-            config_hashes=plan.config_hashes,
-            groups=plan.groups,
-            skipped={(p, d): r for p, d, r in plan.skipped},
-            attrs=attrs,
-        )
-        summary.results_path = store.root / "results.nc"
-        write_results(ds, summary.results_path)
+        try:
+            if pending:
+                executor.run(pending, on_done)
+        finally:
+            bar.close()
+            _merge_stored(store, payloads, records)
+            _backfill_summaries(store, records, contexts, say)
+            summary.stopped_early = stop["flag"] and len(summary.ran) < len(pending)
+            attrs = dict(provenance or collect())
+            attrs["command"] = run_command
+            attrs.update(
+                suite=suite.name,
+                suite_hash=suite.hash,
+                suite_file=str(suite.path.name if suite.path else ""),
+                suite_description=suite.description,
+                metrics=list(suite.metrics),
+                preset_config_hashes=plan.config_hashes,
+                preset_descriptions={
+                    p: pr.description for p, pr in plan.presets.items()
+                },
+                preset_configs={
+                    p: plan.presets[p].resolved(plan.architectures[p], suite.budget)
+                    for p in plan.presets
+                },
+                thesis={p: pr.thesis for p, pr in plan.presets.items() if pr.thesis},
+                thesis_tables={
+                    p: pr.thesis_tables
+                    for p, pr in plan.presets.items()
+                    if pr.thesis_tables
+                },
+                seed_length={
+                    p: pr.protocol.seed_length for p, pr in plan.presets.items()
+                },
+                normalisation={
+                    p: pr.protocol.normalisation for p, pr in plan.presets.items()
+                },
+                num_paths=suite.num_paths,
+            )
+            if suite.preset_seeds:
+                attrs["preset_seeds"] = {
+                    p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)
+                }
+            if plan.overrides:
+                attrs["config_overrides"] = {
+                    f"{p}/{d}": ch for (p, d), ch in sorted(plan.overrides.items())
+                }
+            ds = assemble(
+                records,
+                presets=list(suite.presets),
+                datasets=list(suite.datasets),
+                seeds=suite.seeds,
+                levels=suite.levels,
+                config_hashes=plan.config_hashes,
+                groups=plan.groups,
+                skipped={(p, d): r for p, d, r in plan.skipped},
+                attrs=attrs,
+            )
+            summary.results_path = store.root / "results.nc"
+            write_results(ds, summary.results_path)
     return summary

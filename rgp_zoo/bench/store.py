@@ -18,6 +18,31 @@ samples and summary before the record: a record on disk means the task finished
 and everything it produced is there. A process killed at any point leaves finished
 tasks intact and at worst a stray ``*.tmp`` file, which is ignored and removed.
 
+**One run per folder.** A :class:`ResultStore` holds an exclusive, non-blocking
+``fcntl.flock`` on ``DIR/.lock`` (which records the holder's pid, host and
+command) from its creation to :meth:`ResultStore.close`; a second run on the
+folder gets :class:`~rgp_zoo.bench.errors.ResultsLockedError` naming the holder,
+and stray ``*.tmp`` files are deleted only while the lock is held. The kernel
+drops the lock when its process dies, so a killed run never blocks the next.
+
+**Integrity.** A record lists the SHA-256 of each side file it wrote
+(``files``: path relative to ``DIR`` → hex digest) and carries ``digest``, the
+SHA-256 of the canonical JSON (sorted keys, no spaces) of every other field.
+:meth:`ResultStore.load` (resume) rejects a record whose digest or side files
+do not match — the task is re-run — and :func:`verify_folder` (``report``)
+raises :class:`~rgp_zoo.bench.errors.ResultsCorruptError` naming the bad file.
+A missing sample file is not an error (samples are not committed); on resume,
+a missing summary that its record lists is rebuilt from the samples when they
+are there and re-run otherwise (to ``report`` it is a page without that plot,
+which ``--check`` shows as drift). Records of older harnesses (no ``digest``)
+are checked only for side files that no longer open.
+
+**Provenance per task.** Each record stores the ``command`` that produced it,
+its ``commit`` (``+dirty`` when the tree had uncommitted changes) and ``dirty``;
+``results.nc`` is assembled from every valid record on disk and lists the
+distinct commands with their commits and task counts (attr ``commands``, a
+``command`` variable per task) when its records carry them.
+
 ``results.nc`` has dims ``(preset, dataset, seed)`` plus ``level`` (coverage),
 ``horizon`` (per-step scores, step 1 = first simulated frame), ``step`` (logged
 ELBO steps) and ``sequence`` (test sequences, per dataset, NaN-padded). Variables:
@@ -29,7 +54,8 @@ with a skeleton; NaN otherwise) and ``foot_skate_seq(sequence)``,
 ``sequence_label(dataset, sequence)`` (the test sequences' classes, ``""`` when
 unlabelled), ``fit_seconds``, ``predict_seconds``,
 ``compile_seconds``, ``status`` (``ok``/``failed``/``diverged``/``skipped``/
-``missing``), ``error``, ``task_seed``, ``commit``; ``config_hash(preset)``;
+``missing``), ``error``, ``task_seed``, ``commit`` (and ``command`` when the
+records carry it); ``config_hash(preset)``;
 provenance in ``attrs``. The sample files are InferenceData netCDF
 (``posterior_predictive`` and ``observed_data`` groups, dims ``chain=1``,
 ``draw=S``), readable with ``arviz.from_netcdf``; one variable per test sequence,
@@ -38,31 +64,242 @@ in original units.
 
 from __future__ import annotations
 
+import datetime as _dt
+import hashlib
 import json
+import os
+import socket
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rgp_zoo.bench.errors import ResultsFormatError
+from rgp_zoo.bench.errors import (
+    ResultsCorruptError,
+    ResultsFolderError,
+    ResultsFormatError,
+    ResultsLockedError,
+)
 from rgp_zoo.io import atomic_write_bytes, atomic_write_with
 
 __all__ = [
     "FORMAT_VERSION",
+    "LOCK_NAME",
+    "FolderLock",
     "ResultStore",
     "assemble",
     "atomic_write_bytes",
+    "check_output_folder",
+    "file_sha256",
     "read_results",
+    "record_digest",
+    "verify_folder",
 ]
 
 FORMAT_VERSION = 1
 STATUSES = ("ok", "failed", "diverged", "skipped", "missing")
+#: the lock file inside a results folder
+LOCK_NAME = ".lock"
 
 
 def task_file_stem(preset: str, dataset: str, seed_index: int) -> str:
     """File name stem of a task's record and samples."""
     return f"{preset}__{dataset}__seed{seed_index}"
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def record_digest(record: dict) -> str:
+    """SHA-256 of the canonical JSON of a record without its ``digest`` field.
+
+    Canonical: sorted keys, ``(",", ":")`` separators; JSON round-trips Python
+    floats exactly, so a record read back gives the digest it was written with.
+    """
+    rest = {k: v for k, v in record.items() if k != "digest"}
+    text = json.dumps(rest, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _unreadable(path: Path) -> str | None:
+    """Why a side file does not open as what it should be (``None``: it opens).
+
+    Summaries are classic netCDF (read fully: they are small); sample files are
+    HDF5, whose library checks the stored end of file against the real one.
+    """
+    try:
+        if path.parent.name == "summaries":
+            from rgp_zoo.bench.summary import read_summary
+
+            read_summary(path)
+        else:
+            import h5py
+
+            with h5py.File(path, "r"):
+                pass
+    except Exception as exc:  # noqa: BLE001 - any reader failure means unusable
+        return f"truncated or not a netCDF file ({type(exc).__name__}: {exc})"
+    return None
+
+
+def _side_file_problems(root: Path, record: dict, *, hash_samples: bool) -> list[str]:
+    """Problems of the side files a record lists (or, for old records, has)."""
+    out = []
+    files = record.get("files")
+    if files is None:  # an older harness: no hashes, only check what is there
+        k = record.get("key") or {}
+        stem = task_file_stem(
+            k.get("preset", ""), k.get("dataset", ""), k.get("seed", 0)
+        )
+        for sub in ("summaries", "samples") if hash_samples else ("summaries",):
+            f = root / sub / f"{stem}.nc"
+            why = _unreadable(f) if f.is_file() else None
+            if why:
+                out.append(f"{f}: {why}")
+        return out
+    for rel, sha in sorted(files.items()):
+        f = root / rel
+        if rel.startswith("samples/") and not hash_samples:
+            continue
+        if not f.is_file():
+            # samples are not committed; a resume rebuilds a summary from them,
+            # and to a report a missing summary is a page without its plot
+            rebuilt = any(
+                r.startswith("samples/") and (root / r).is_file() for r in files
+            )
+            if hash_samples and not rel.startswith("samples/") and not rebuilt:
+                out.append(f"{f}: missing (its record lists it)")
+            continue
+        if file_sha256(f) != sha:
+            why = _unreadable(f) or "its content changed after the task wrote it"
+            out.append(f"{f}: does not match the SHA-256 in its record ({why})")
+    return out
+
+
+def check_output_folder(path: str | Path) -> Path:
+    """Refuse a results folder that is a file or cannot be created (creates none).
+
+    Raises:
+        ResultsFolderError: ``path`` or an existing ancestor is not a folder, or
+            the nearest existing ancestor is not writable.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ResultsFolderError(
+            f"{path}: exists and is not a folder; --out needs a results folder"
+        )
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise ResultsFolderError(
+            f"{path}: cannot be created, {probe} is a file, not a folder"
+        )
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ResultsFolderError(
+            f"{path}: cannot be created or written ({probe} is not writable)"
+        )
+    return path
+
+
+class FolderLock:
+    """An exclusive, non-blocking ``flock`` on ``folder/.lock``.
+
+    The file holds the holder's pid, host, command and start time (JSON), for
+    the error another run gets. Released by :meth:`release` (which removes the
+    file) or by the kernel when the process dies (the file stays, unlocked).
+
+    Args:
+        folder: an existing folder.
+        command: what the holder runs (default: ``sys.argv``).
+    """
+
+    def __init__(self, folder: str | Path, command: str | None = None) -> None:
+        self.folder = Path(folder)
+        self.path = self.folder / LOCK_NAME
+        self.command = command if command is not None else " ".join(sys.argv)
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """Whether this object holds the lock."""
+        return self._fd is not None
+
+    def acquire(self) -> FolderLock:
+        """Take the lock or raise.
+
+        Raises:
+            ResultsLockedError: another process (or store) holds it.
+            ResultsFolderError: the lock file cannot be created.
+        """
+        try:
+            import fcntl
+        except ImportError:  # Windows: no flock; one run per folder is on the user
+            return self
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise ResultsFolderError(
+                    f"{self.folder}: cannot create its lock file {self.path} ({exc})"
+                ) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise ResultsLockedError(
+                    f"{self.folder} is in use by another run ({self._holder()}); "
+                    "one run per results folder at a time: wait for it to finish "
+                    "or use another --out folder"
+                ) from None
+            # a holder that released (and removed the file) between our open and
+            # our flock leaves us locking an orphan inode: retry on the new file
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        info = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "command": self.command,
+            "since": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        }
+        # written in place, not by os.replace: the lock belongs to this inode
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps(info).encode(), 0)
+        self._fd = fd
+        return self
+
+    def _holder(self) -> str:
+        try:
+            info = json.loads(self.path.read_text())
+            return (
+                f"pid {info['pid']} on {info.get('host', '?')}, since "
+                f"{info.get('since', '?')}: {info.get('command') or '?'}"
+            )
+        except (OSError, ValueError, KeyError, TypeError):
+            return "holder not recorded"
+
+    def release(self) -> None:
+        """Remove the lock file and drop the lock (idempotent)."""
+        if self._fd is None:
+            return
+        self.path.unlink(missing_ok=True)  # while held: nobody else owns this name
+        os.close(self._fd)
+        self._fd = None
 
 
 def write_samples_netcdf(
@@ -112,41 +349,76 @@ def write_samples_netcdf(
 
 
 class ResultStore:
-    """A results folder (see the module docstring).
+    """A results folder (see the module docstring), locked while the store is open.
+
+    Use as a context manager, or call :meth:`close`; the lock is held in between.
 
     Args:
         root: the folder; created if missing.
         suite: the suite name written into (and checked against) the manifest.
+        command: the holder's command, recorded in the lock file.
+
+    Attributes:
+        rejected: one line per stored record :meth:`load` refused (path: why).
 
     Raises:
+        ResultsFolderError: ``root`` is a file or cannot be created.
+        ResultsLockedError: another run holds the folder.
         ResultsFormatError: the folder was written by an incompatible format
             version, or holds another suite's results.
     """
 
-    def __init__(self, root: str | Path, suite: str) -> None:
+    def __init__(
+        self, root: str | Path, suite: str, *, command: str | None = None
+    ) -> None:
         self.root = Path(root)
         self.suite = suite
+        self.rejected: list[str] = []
+        check_output_folder(self.root)
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ResultsFolderError(
+                f"{self.root}: cannot be created ({exc})"
+            ) from None
+        self._lock = FolderLock(self.root, command).acquire()
+        try:
+            self._open_manifest()
+            # leftovers of a killed run: no other run can be writing them now
+            for stray in [*self.root.glob(".*.tmp"), *self.root.glob("*/.*.tmp")]:
+                stray.unlink(missing_ok=True)
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _open_manifest(self) -> None:
         manifest = self.root / "manifest.json"
         if manifest.exists():
-            check_manifest(self.root, suite)
-        else:
-            self.root.mkdir(parents=True, exist_ok=True)
-            import rgp_zoo
+            check_manifest(self.root, self.suite)
+            return
+        import rgp_zoo
 
-            atomic_write_bytes(
-                manifest,
-                json.dumps(
-                    {
-                        "format_version": FORMAT_VERSION,
-                        "suite": suite,
-                        "rgp_zoo_version": rgp_zoo.__version__,
-                    },
-                    indent=1,
-                ).encode(),
-            )
-        # leftovers of a killed run (one run per folder at a time)
-        for stray in [*self.root.glob(".*.tmp"), *self.root.glob("*/.*.tmp")]:
-            stray.unlink(missing_ok=True)
+        atomic_write_bytes(
+            manifest,
+            json.dumps(
+                {
+                    "format_version": FORMAT_VERSION,
+                    "suite": self.suite,
+                    "rgp_zoo_version": rgp_zoo.__version__,
+                },
+                indent=1,
+            ).encode(),
+        )
+
+    def close(self) -> None:
+        """Release the folder's lock (idempotent)."""
+        self._lock.release()
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     @property
     def tasks_dir(self) -> Path:
@@ -176,15 +448,34 @@ class ResultStore:
         return self.summaries_dir / f"{task_file_stem(preset, dataset, seed_index)}.nc"
 
     def load(self, preset: str, dataset: str, seed_index: int) -> dict | None:
-        """The stored record of a task (``None`` if absent or unreadable)."""
+        """The stored record of a task, if it is intact.
+
+        ``None`` when absent, unreadable, of another format version, or failing
+        its checks (digest, side-file hashes; see the module docstring): such a
+        task is re-run. Refusals of a record that exists are added to
+        :attr:`rejected`.
+        """
         path = self.record_path(preset, dataset, seed_index)
+        if not path.is_file():
+            return None
         try:
             rec = json.loads(path.read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError) as exc:
+            self.rejected.append(f"{path}: not a readable JSON record ({exc})")
             return None
-        if rec.get("format_version") != FORMAT_VERSION:
+        if not isinstance(rec, dict) or rec.get("format_version") != FORMAT_VERSION:
+            return None
+        problems = record_problems(self.root, path, rec, hash_samples=True)
+        if problems:
+            self.rejected += problems
             return None
         return rec
+
+    def _seal(self, record: dict, files: dict[str, str]) -> dict:
+        record = {k: v for k, v in record.items() if k != "digest"}
+        record["files"] = files
+        record["digest"] = record_digest(record)
+        return record
 
     def write(
         self,
@@ -194,6 +485,9 @@ class ResultStore:
     ) -> Path:
         """Store a finished task: samples and summary first, then the record.
 
+        The record written carries ``files`` (SHA-256 of each side file) and
+        ``digest`` (see the module docstring); ``record`` itself is not changed.
+
         Args:
             record: the task's record.
             samples: sequence → (paths, truth), original units (or ``None``).
@@ -201,10 +495,14 @@ class ResultStore:
         """
         k = record["key"]
         key = (k["preset"], k["dataset"], k["seed"])
+        files: dict[str, str] = {}
         if summary is not None:
             from rgp_zoo.bench.summary import write_summary
 
             write_summary(summary, self.summary_path(*key))
+            files[self._rel(self.summary_path(*key))] = file_sha256(
+                self.summary_path(*key)
+            )
         else:  # never leave a summary of an earlier run of this task behind
             self.summary_path(*key).unlink(missing_ok=True)
         if not samples:
@@ -222,12 +520,43 @@ class ResultStore:
                     "seed_length": record.get("seed_length", 0),
                 },
             )
+            files[self._rel(self.samples_path(*key))] = file_sha256(
+                self.samples_path(*key)
+            )
         path = self.record_path(k["preset"], k["dataset"], k["seed"])
-        atomic_write_bytes(path, json.dumps(record, indent=1).encode())
+        atomic_write_bytes(
+            path, json.dumps(self._seal(record, files), indent=1).encode()
+        )
         return path
 
+    def attach_summary(self, record: dict, summary) -> dict:  # noqa: ANN001
+        """Write a summary for a stored record and re-seal the record with its hash.
+
+        For records whose task finished without one (older runs, or a summary
+        that failed); returns the record as written.
+        """
+        from rgp_zoo.bench.summary import write_summary
+
+        k = record["key"]
+        dest = self.summary_path(k["preset"], k["dataset"], k["seed"])
+        write_summary(summary, dest)
+        files = dict(record.get("files") or {})
+        samples = self.samples_path(k["preset"], k["dataset"], k["seed"])
+        if "files" not in record and samples.is_file():
+            files[self._rel(samples)] = file_sha256(samples)
+        files[self._rel(dest)] = file_sha256(dest)
+        sealed = self._seal(record, files)
+        atomic_write_bytes(
+            self.record_path(k["preset"], k["dataset"], k["seed"]),
+            json.dumps(sealed, indent=1).encode(),
+        )
+        return sealed
+
+    def _rel(self, path: Path) -> str:
+        return path.relative_to(self.root).as_posix()
+
     def records(self) -> list[dict]:
-        """Every stored record."""
+        """Every stored record that parses (unchecked; see :meth:`load`)."""
         out = []
         for f in sorted(self.tasks_dir.glob("*.json")):
             try:
@@ -235,6 +564,49 @@ class ResultStore:
             except ValueError:
                 continue
         return out
+
+
+def record_problems(
+    root: Path, path: Path, record: dict, *, hash_samples: bool
+) -> list[str]:
+    """What is wrong with a stored record and its side files (empty: intact).
+
+    Args:
+        root: the results folder.
+        path: the record's file (named in the messages).
+        record: its parsed content.
+        hash_samples: also hash the (large) sample files.
+    """
+    if "digest" in record and record["digest"] != record_digest(record):
+        return [
+            f"{path}: its content does not match its digest (edited or damaged "
+            "after the task wrote it)"
+        ]
+    return _side_file_problems(Path(root), record, hash_samples=hash_samples)
+
+
+def verify_folder(root: str | Path) -> None:
+    """Check every task record of a results folder and the summaries they list.
+
+    What ``report`` reads besides ``results.nc``; sample files are not read, and
+    a missing summary is not an error (the page then lacks its plot).
+
+    Raises:
+        ResultsCorruptError: the first bad file, by path, and what is wrong.
+    """
+    root = Path(root)
+    for f in sorted((root / "tasks").glob("*.json")):
+        try:
+            rec = json.loads(f.read_text())
+        except (OSError, ValueError) as exc:
+            raise ResultsCorruptError(
+                f"{f}: truncated or not a JSON task record ({exc})"
+            ) from None
+        if not isinstance(rec, dict):
+            raise ResultsCorruptError(f"{f}: not a JSON object (a task record)")
+        problems = record_problems(root, f, rec, hash_samples=False)
+        if problems:
+            raise ResultsCorruptError(problems[0])
 
 
 def check_manifest(root: Path, suite: str | None = None) -> dict:
@@ -324,6 +696,7 @@ def assemble(
     status = np.full(shape, "missing", dtype=object)
     error = np.full(shape, "", dtype=object)
     commit = np.full(shape, "", dtype=object)
+    command = np.full(shape, "", dtype=object)
     task_seed = np.full(shape, -1, dtype=np.int64)
     deterministic = np.zeros(shape, dtype=bool)
     seq_names = np.full((D, Q), "", dtype=object)
@@ -341,6 +714,7 @@ def assemble(
         status[idx] = r["status"]
         error[idx] = r.get("error") or ""
         commit[idx] = r.get("commit") or ""
+        command[idx] = r.get("command") or ""
         task_seed[idx] = r["task_seed"]
         deterministic[idx] = bool(r.get("deterministic", False))
         for k in timing:
@@ -378,6 +752,9 @@ def assemble(
     data_vars["status"] = (dims, status.astype(str))
     data_vars["error"] = (dims, error.astype(str))
     data_vars["commit"] = (dims, commit.astype(str))
+    contributors = _contributors(records, pi, di, S)
+    if contributors:  # records of this harness say which command made them
+        data_vars["command"] = (dims, command.astype(str))
     data_vars["task_seed"] = (dims, task_seed)
     data_vars["deterministic"] = (dims, deterministic)
     data_vars["config_hash"] = (
@@ -408,6 +785,8 @@ def assemble(
         for k, v in attrs.items()
     }
     clean["format_version"] = FORMAT_VERSION
+    if contributors:
+        clean["commands"] = json.dumps(contributors)
     ds = xr.Dataset(data_vars, coords=coords, attrs=clean)
     orient = {
         "mse": "lower",
@@ -432,13 +811,48 @@ def assemble(
     )
     ds["nlpd"].attrs["long_name"] = "negative log predictive density per observation"
     ds["elbo_per_obs"].attrs["long_name"] = "final ELBO per observation"
-    for k, what in (("foot_skate", "the mean forecast"), ("foot_skate_truth", "the "
-                    "recorded test frames")):
+    for k, what in (
+        ("foot_skate", "the mean forecast"),
+        ("foot_skate_truth", "the recorded test frames"),
+    ):
         ds[k].attrs["long_name"] = (
             f"foot skate of {what} after the seed window, cm/s (mocap)"
         )
         ds[k].attrs["units"] = "cm/s"
     return ds
+
+
+def _contributors(
+    records: dict[tuple[str, str, int], dict],
+    pi: dict[str, int],
+    di: dict[str, int],
+    seeds: int,
+) -> list[dict[str, Any]]:
+    """The distinct (command, commit) pairs behind the records in the results.
+
+    In order of each pair's first finished task; ``[]`` when no record names its
+    command (every record from an older harness). A record without one counts as
+    command ``""`` (not recorded).
+    """
+    inside = [
+        r for (p, d, s), r in records.items() if p in pi and d in di and s < seeds
+    ]
+    if not any("command" in r for r in inside):
+        return []
+    by: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in sorted(inside, key=lambda r: r.get("finished_at") or 0.0):
+        key = (r.get("command") or "", r.get("commit") or "")
+        entry = by.setdefault(
+            key,
+            {
+                "command": key[0],
+                "commit": key[1],
+                "dirty": bool(r.get("dirty", key[1].endswith("+dirty"))),
+                "tasks": 0,
+            },
+        )
+        entry["tasks"] += 1
+    return list(by.values())
 
 
 def write_results(ds, path: Path) -> None:  # noqa: ANN001 - xarray.Dataset
@@ -451,6 +865,7 @@ def read_results(root: str | Path):
 
     Raises:
         ResultsFormatError: no results file, or an incompatible format version.
+        ResultsCorruptError: the file is truncated or not netCDF.
     """
     import xarray as xr
 
@@ -461,8 +876,14 @@ def read_results(root: str | Path):
             f"{path} does not exist; run the suite first "
             "(python -m rgp_zoo.bench run --suite NAME --out DIR)"
         )
-    with xr.open_dataset(path, engine="h5netcdf") as ds:
-        ds = ds.load()
+    try:
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            ds = ds.load()
+    except (OSError, ValueError) as exc:
+        raise ResultsCorruptError(
+            f"{path}: truncated or not a netCDF file ({type(exc).__name__}: {exc}); "
+            "re-run the suite into its folder to rebuild it from the task records"
+        ) from None
     found = ds.attrs.get("format_version")
     if isinstance(found, np.integer):
         found = int(found)
