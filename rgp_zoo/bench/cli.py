@@ -4,6 +4,7 @@ Commands::
 
     python -m rgp_zoo.bench                     # = run --suite quick, then the table
     python -m rgp_zoo.bench run --suite NAME|FILE.toml [--out DIR] [--seeds N]
+        [--restarts N]
         [--only PATTERN] [--jobs N] [--executor local|process|dask]
         [--scheduler tcp://HOST:PORT] [--scheduler-timeout S] [--keep-going]
         [--retry-failed] [--timeout S] [--data-dir DIR] [--presets-dir DIR]
@@ -83,6 +84,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--seeds", type=_positive_int, default=None, help="override the seed count"
+    )
+    r.add_argument(
+        "--restarts",
+        type=_positive_int,
+        default=None,
+        help="fit N starts per task and keep the best training ELBO (overrides "
+        "the suite's restarts; the ELBOs and the chosen start are stored)",
     )
     r.add_argument(
         "--only",
@@ -198,6 +206,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite)
     if args.seeds is not None:
         suite = dataclasses.replace(suite, seeds=args.seeds)
+    if args.restarts is not None:
+        suite = dataclasses.replace(suite, restarts=args.restarts)
     out = Path(args.out or Path("bench-results") / suite.name)
     # fail fast, before any data is loaded
     check_output_folder(out)

@@ -109,6 +109,8 @@ class TaskPayload:
     svi_progress: bool = False
     commit: str = ""
     skeleton: Any = None
+    restarts: int = 1
+    k_step: int | None = None
 
 
 def _error_line(exc: BaseException) -> str:
@@ -216,6 +218,8 @@ def execute_task(payload: TaskPayload) -> tuple[dict[str, Any], dict | None]:
                 horizon=payload.horizon,
                 levels=payload.levels,
                 skeleton=payload.skeleton,
+                restarts=payload.restarts,
+                k_step=payload.k_step,
             )
         rec.update(
             metrics=res.metrics,
@@ -404,6 +408,8 @@ def build_payloads(
                     svi_progress=svi_progress,
                     commit=commit,
                     skeleton=getattr(plan.datasets[d], "skeleton", None),
+                    restarts=suite.restarts,
+                    k_step=suite.k_step,
                 )
             )
     return out

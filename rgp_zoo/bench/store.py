@@ -99,6 +99,28 @@ __all__ = [
 ]
 
 FORMAT_VERSION = 1
+
+# scores of rgp_zoo.bench.protocol beyond the headline ones (NaN in results of
+# older harnesses, which did not compute them)
+PROTOCOL_SCALARS: tuple[str, ...] = (
+    "rmse_original",
+    "mse_autonomous",
+    "nlpd_autonomous",
+    "crps_autonomous",
+    "calibration_error_autonomous",
+    "oracle_control",
+    "channels_excluded",
+    "kstep_mse",
+    "kstep_rmse",
+    "kstep_nlpd",
+    "kstep_crps",
+    "kstep_rmse_original",
+    "restart_chosen",
+)
+PROTOCOL_LEVEL_VARS: tuple[str, ...] = ("coverage_autonomous", "kstep_coverage")
+PROTOCOL_SEQUENCE_VARS: tuple[str, ...] = (
+    "nlpd", "crps", "calibration_error", "mse_autonomous", "rmse_original",
+)
 STATUSES = ("ok", "failed", "diverged", "skipped", "missing")
 #: the lock file inside a results folder
 LOCK_NAME = ".lock"
@@ -684,14 +706,18 @@ def assemble(
         "elbo_per_obs",
         "foot_skate",
         "foot_skate_truth",
+        *PROTOCOL_SCALARS,
     )
     timing = ("fit_seconds", "predict_seconds", "compile_seconds", "wall_seconds")
     arr = {k: np.full(shape, np.nan) for k in scalar_names + timing}
     cov = np.full(shape + (K,), np.nan)
+    level_vars = {k: np.full(shape + (K,), np.nan) for k in PROTOCOL_LEVEL_VARS}
+    seq_cov = np.full(shape + (Q, K), np.nan)
     per_step = {k: np.full(shape + (H,), np.nan) for k in ("mse", "crps")}
     trace = np.full(shape + (T,), np.nan)
     seq_mse = {
-        k: np.full(shape + (Q,), np.nan) for k in ("mse", "mse_thesis", "foot_skate")
+        k: np.full(shape + (Q,), np.nan)
+        for k in ("mse", "mse_thesis", "foot_skate", *PROTOCOL_SEQUENCE_VARS)
     }
     status = np.full(shape, "missing", dtype=object)
     error = np.full(shape, "", dtype=object)
@@ -726,6 +752,10 @@ def assemble(
             c = m.get("coverage") or []
             if len(c) == K:
                 cov[idx] = c
+            for k, a in level_vars.items():
+                c = m.get(k) or []
+                if len(c) == K:
+                    a[idx] = c
             for k in per_step:
                 v = np.asarray(r.get("per_step", {}).get(k, []), dtype=float)
                 per_step[k][idx + (slice(0, v.size),)] = v
@@ -733,6 +763,9 @@ def assemble(
             for k in seq_mse:
                 v = np.asarray(qs.get(k, []), dtype=float)
                 seq_mse[k][idx + (slice(0, v.size),)] = v
+            for j, c in enumerate(qs.get("coverage", [])):
+                if isinstance(c, list) and len(c) == K:
+                    seq_cov[idx + (j,)] = c
             for j, n in enumerate(qs.get("names", [])):
                 seq_names[di[d], j] = n
             for j, lab in enumerate(qs.get("labels", [])):
@@ -749,6 +782,11 @@ def assemble(
     data_vars["mse_seq"] = (dims + ("sequence",), seq_mse["mse"])
     data_vars["mse_thesis_seq"] = (dims + ("sequence",), seq_mse["mse_thesis"])
     data_vars["foot_skate_seq"] = (dims + ("sequence",), seq_mse["foot_skate"])
+    for k in PROTOCOL_SEQUENCE_VARS:
+        data_vars[f"{k}_seq"] = (dims + ("sequence",), seq_mse[k])
+    data_vars["coverage_seq"] = (dims + ("sequence", "level"), seq_cov)
+    for k, a in level_vars.items():
+        data_vars[k] = (dims + ("level",), a)
     data_vars["status"] = (dims, status.astype(str))
     data_vars["error"] = (dims, error.astype(str))
     data_vars["commit"] = (dims, commit.astype(str))
@@ -798,16 +836,40 @@ def assemble(
         "elbo_per_obs": "higher",
         "coverage": "nominal",
         "foot_skate": "lower",
+        "rmse_original": "lower",
+        "mse_autonomous": "lower",
+        "nlpd_autonomous": "lower",
+        "crps_autonomous": "lower",
+        "calibration_error_autonomous": "lower",
+        "coverage_autonomous": "nominal",
+        "kstep_mse": "lower",
+        "kstep_rmse": "lower",
+        "kstep_nlpd": "lower",
+        "kstep_crps": "lower",
+        "kstep_rmse_original": "lower",
+        "kstep_coverage": "nominal",
     }
     for k, o in orient.items():
         ds[k].attrs["orientation"] = o
     ds["mse"].attrs["long_name"] = (
-        "MSE of the mean path, seed frames excluded, "
-        "training-statistics normalisation (honest headline)"
+        "MSE of the mean path over the simulated frames and the channels that move "
+        "in training, in units of the training statistics of the sequence's class "
+        "(honest protocol, rgp_zoo.bench.scoring)"
     )
     ds["mse_thesis"].attrs["long_name"] = (
-        "MSE of the mean path, seed frames "
-        "included, the preset's own normalisation (thesis Table 4.1 convention)"
+        "MSE of the mean path over every frame (seed included) and channel, each "
+        "test sequence normalised by its own statistics (thesis Table 4.1 convention)"
+    )
+    ds["oracle_control"].attrs["long_name"] = (
+        "1: the forecast reads the test sequence's true future root motion "
+        "(a control derived from its outputs); the *_autonomous scores hold the "
+        "seed window's mean control instead"
+    )
+    ds["channels_excluded"].attrs["long_name"] = (
+        "output channels with zero training variance, left out of every honest score"
+    )
+    ds["rmse_original"].attrs["long_name"] = (
+        "RMSE of the mean path over the simulated frames, original units"
     )
     ds["nlpd"].attrs["long_name"] = "negative log predictive density per observation"
     ds["elbo_per_obs"].attrs["long_name"] = "final ELBO per observation"

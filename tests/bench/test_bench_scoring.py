@@ -51,13 +51,22 @@ class SeedMean(Architecture):
 
     def fit(self, train, config, train_config=None, *, seed=0):  # noqa: ANN001, D102
         return FittedModel(
-            architecture=self.name, config=config, params={},
-            elbo_trace=np.zeros(1), n_obs=1,
+            architecture=self.name,
+            config=config,
+            params={},
+            elbo_trace=np.zeros(1),
+            n_obs=1,
         )
 
     def predict(  # noqa: D102
-        self, fitted, sequence, *, seed_length=20, horizon=None,  # noqa: ANN001
-        num_paths=100, seed=0,
+        self,
+        fitted,
+        sequence,
+        *,
+        seed_length=20,
+        horizon=None,  # noqa: ANN001
+        num_paths=100,
+        seed=0,
     ) -> Prediction:
         H = sequence.T - seed_length if horizon is None else horizon
         y = np.asarray(sequence.y)
@@ -121,8 +130,15 @@ def _score(arch, scheme, train, test, seed=3):  # noqa: ANN001, ANN202
         normalise_batch(train, fit_normalisers(train, scheme)), arch.Config()
     )
     return score_fitted(
-        arch, fitted, _preset(scheme), train, test,
-        seed=seed, num_paths=64, horizon=None, levels=LEVELS,
+        arch,
+        fitted,
+        _preset(scheme),
+        train,
+        test,
+        seed=seed,
+        num_paths=64,
+        horizon=None,
+        levels=LEVELS,
     )
 
 
@@ -168,16 +184,17 @@ def test_constant_channels_leave_spread_scores() -> None:
     paths, truth = res.samples[seq.name]
     norm = res.normalisers[0]["honest"]
     two = score_paths(
-        paths[..., :2], truth[..., :2], 10,
+        paths[..., :2],
+        truth[..., :2],
+        10,
         Normaliser(norm.y_mean[:2], norm.y_std[:2]),
-        moving=np.ones(2, bool), levels=LEVELS,
+        moving=np.ones(2, bool),
+        levels=LEVELS,
     )
     assert res.per_sequence["coverage"][0] == pytest.approx(two.coverage)
     assert res.per_sequence["crps"][0] == pytest.approx(two.crps)
     # the constant channel would have counted as covered: coverage would move
-    three = score_paths(
-        paths, truth, 10, norm, moving=np.ones(3, bool), levels=LEVELS
-    )
+    three = score_paths(paths, truth, 10, norm, moving=np.ones(3, bool), levels=LEVELS)
     assert three.coverage != pytest.approx(two.coverage)
 
 
@@ -197,15 +214,18 @@ def _with_root(seq: Sequence, names: tuple[str, ...]) -> Sequence:
     y_names = names
     u = root_delta_control(y, root_channels=range(6))
     return Sequence(
-        y=y, u=u, name=seq.name, y_names=y_names,
-        u_names=root_delta_names(y_names), label=seq.label,
+        y=y,
+        u=u,
+        name=seq.name,
+        y_names=y_names,
+        u_names=root_delta_names(y_names),
+        label=seq.label,
     )
 
 
 def test_derived_controls_use_training_statistics_and_get_an_autonomous_row() -> None:
     train, test = _split()
-    names = ("root.tx", "root.ty", "root.tz", "root.rx", "root.ry", "root.rz",
-             "a", "b")
+    names = ("root.tx", "root.ty", "root.tz", "root.rx", "root.ry", "root.rz", "a", "b")
     train = SequenceBatch(_with_root(s, names) for s in train)
     test = SequenceBatch(_with_root(s, names) for s in test)
     assert is_derived_control(test[0])
@@ -238,13 +258,27 @@ def test_score_fitted_equals_what_evaluate_stores() -> None:
     train, test = _split()
     arch = SeedMean()
     res = evaluate(
-        arch, _preset("per_sequence"), train, test, train_config=None, seed=4,
-        num_paths=32, horizon=20, levels=LEVELS,
+        arch,
+        _preset("per_sequence"),
+        train,
+        test,
+        train_config=None,
+        seed=4,
+        num_paths=32,
+        horizon=20,
+        levels=LEVELS,
     )
     fitted = arch.fit(train, arch.Config())
     again = score_fitted(
-        arch, fitted, _preset("per_sequence"), train, test,
-        seed=4, num_paths=32, horizon=20, levels=LEVELS,
+        arch,
+        fitted,
+        _preset("per_sequence"),
+        train,
+        test,
+        seed=4,
+        num_paths=32,
+        horizon=20,
+        levels=LEVELS,
     )
     assert json.dumps(res.metrics) == json.dumps(again.metrics)  # NaN == NaN here
     assert json.dumps(res.per_sequence) == json.dumps(again.per_sequence)
@@ -258,8 +292,11 @@ class SeedElbo(SeedMean):
     def fit(self, train, config, train_config=None, *, seed=0):  # noqa: ANN001, D102
         elbo = float(np.random.default_rng(seed).normal())
         return FittedModel(
-            architecture=self.name, config=_Cfg(spread=1.0 + abs(elbo)), params={},
-            elbo_trace=np.asarray([elbo]), n_obs=1,
+            architecture=self.name,
+            config=_Cfg(spread=1.0 + abs(elbo)),
+            params={},
+            elbo_trace=np.asarray([elbo]),
+            n_obs=1,
         )
 
 
@@ -319,7 +356,14 @@ def test_exogenous_inputs_are_strictly_causal_by_default() -> None:
         preset = _preset("none")
         preset.protocol.input_delay = delay
         r = score_fitted(
-            arch, fitted, preset, train, test, seed=0, num_paths=4, horizon=None,
+            arch,
+            fitted,
+            preset,
+            train,
+            test,
+            seed=0,
+            num_paths=4,
+            horizon=None,
             levels=LEVELS,
         )
         paths, truth = r.samples["s9"]
@@ -339,8 +383,16 @@ def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
     arch = SeedMean()
     fitted = arch.fit(train, arch.Config())
     r = score_fitted(
-        arch, fitted, _preset("global"), train, test, seed=0, num_paths=16,
-        horizon=None, levels=LEVELS, k_step=15,
+        arch,
+        fitted,
+        _preset("global"),
+        train,
+        test,
+        seed=0,
+        num_paths=16,
+        horizon=None,
+        levels=LEVELS,
+        k_step=15,
     )
     # by hand for sequence 0: segments from t = 10, 25, 40, 55 (T = 60)
     seq, norm = test[0], r.normalisers[0]["honest"]
@@ -396,3 +448,49 @@ def test_a_suite_sets_test_centring_for_presets_that_leave_it(tmp_path) -> None:
     plan = check_suite(load_suite(suite_path), DOUBLES, preset_dirs=[pdir])
     assert plan.pair_presets["free", "sine"].protocol.test_centring == "offset"
     assert plan.overrides["free", "sine"] == {"test_centring": "offset"}
+
+
+def test_the_harness_stores_what_score_fitted_computes(tmp_path) -> None:  # noqa: ANN001
+    from bench_helpers import DOUBLES, write_preset, write_suite
+
+    from rgp_zoo.bench.presets import load_preset
+    from rgp_zoo.bench.runner import run_suite, task_seed
+    from rgp_zoo.bench.spec import check_suite, load_suite
+    from rgp_zoo.bench.store import read_results
+
+    pdir = tmp_path / "p"
+    write_preset(pdir, "g", normalisation="global")
+    suite = write_suite(tmp_path, presets=("g",), datasets=("toy_control",), seeds=1)
+    plan = check_suite(load_suite(suite), DOUBLES, preset_dirs=[pdir])
+    run_suite(
+        plan, tmp_path / "o", registries=DOUBLES, progress=False, echo=lambda s: None
+    )
+    ds = read_results(tmp_path / "o").sel(preset="g", dataset="toy_control", seed=0)
+    preset = load_preset("g", [pdir])
+    arch = DOUBLES.get_architecture("double")
+    data = DOUBLES.load_dataset("toy_control")
+    seed = task_seed("g", "toy_control", 0)
+    train_n = normalise_batch(data.train, fit_normalisers(data.train, "global"))
+    fitted = arch.fit(
+        train_n, preset.build_config(arch), preset.train_config(), seed=seed
+    )
+    again = score_fitted(
+        arch,
+        fitted,
+        plan.pair_presets["g", "toy_control"],
+        data.train,
+        data.test,
+        seed=seed,
+        num_paths=plan.suite.num_paths,
+        horizon=plan.suite.horizon,
+        levels=plan.suite.levels,
+    )
+    n = len(data.test)
+    np.testing.assert_allclose(ds["mse_seq"].values[:n], again.per_sequence["mse"])
+    np.testing.assert_allclose(ds["crps_seq"].values[:n], again.per_sequence["crps"])
+    np.testing.assert_allclose(
+        ds["coverage_seq"].values[:n], again.per_sequence["coverage"]
+    )
+    assert float(ds["oracle_control"]) == 0.0  # toy_control's input is exogenous
+    assert float(ds["channels_excluded"]) == 0.0
+    assert float(ds["mse_autonomous"]) == pytest.approx(float(ds["mse"]))
