@@ -221,6 +221,39 @@ def _columns(ds) -> list[Column]:  # noqa: ANN001
     return [column(m, _levels(ds)) for m in names]
 
 
+# Bold marks the best row *among rows that are comparable* in a column:
+# - ELBO/obs is never bolded: the bounds of different models (other likelihoods,
+#   other units, closed-form evidence, point estimates) are not comparable;
+# - speed and foot-skate columns leave out reference forecasters (a frozen pose or
+#   the training marginal is trivially fast and trivially skate-free) and point
+#   forecasts.
+REFERENCE_ARCHITECTURES = frozenset({"zero_velocity", "mean_forecast"})
+_NEVER_BOLD = frozenset({"elbo_per_obs"})
+
+
+def _learned_only(col: Column) -> bool:
+    return col.variable.endswith("_seconds") or col.variable.startswith("foot_skate")
+
+
+def _reference_rows(ds, di: int) -> set[int]:  # noqa: ANN001
+    configs = _attr_json(ds, "preset_configs", {})
+    det = ds["deterministic"].values[:, di, :] if "deterministic" in ds else None
+    out = set()
+    for i, p in enumerate(str(x) for x in ds["preset"].values):
+        arch = (configs.get(p) or {}).get("architecture", "")
+        if arch in REFERENCE_ARCHITECTURES or (det is not None and det[i].any()):
+            out.add(i)
+    return out
+
+
+def oracle_rows(ds, di: int) -> set[int]:  # noqa: ANN001
+    """Presets whose forecasts on dataset ``di`` read true future controls."""
+    if "oracle_control" not in ds:
+        return set()
+    v = np.nan_to_num(ds["oracle_control"].values[:, di, :], nan=0.0)
+    return {int(i) for i in np.flatnonzero(v.max(axis=-1) > 0)}
+
+
 def _table_rows(ds, di: int, cols: list[Column]):  # noqa: ANN001, ANN202
     presets = [str(p) for p in ds["preset"].values]
     status = ds["status"].values[:, di, :]
@@ -231,11 +264,15 @@ def _table_rows(ds, di: int, cols: list[Column]):  # noqa: ANN001, ANN202
     ]
     n_row = {i: int(np.sum(status[i] == "ok")) for i in keep}
     stats = [summarise(ds, c) for c in cols]
+    reference = _reference_rows(ds, di)
     cells, bold = {}, {}
     for j, c in enumerate(cols):
         mean, se, n = (a[:, di] for a in stats[j])
-        rows_mean = np.array([mean[i] for i in keep])
-        best = {keep[k] for k in best_rows(c, rows_mean)}
+        eligible = [
+            i for i in keep if not (_learned_only(c) and i in reference)
+        ] if c.variable not in _NEVER_BOLD else []
+        rows_mean = np.array([mean[i] for i in eligible])
+        best = {eligible[k] for k in best_rows(c, rows_mean)} if eligible else set()
         for i in keep:
             cells[i, j] = _cell(float(mean[i]), float(se[i]), int(n[i]), n_row[i])
             bold[i, j] = i in best and cells[i, j] != "—"
@@ -394,6 +431,43 @@ def _override_lines(ds) -> list[str]:  # noqa: ANN001
     return [*out, ""]
 
 
+def _caption(ds) -> str:  # noqa: ANN001
+    """What the cells mean, for the protocol that produced ``ds``."""
+    paths = f"{ds.attrs.get('num_paths', '?')} sample paths per forecast."
+    if "channels_excluded" not in ds:  # results of the harness before the one path
+        return (
+            "Cells are mean ± standard error over seeds (n = seeds that finished); "
+            "**bold** is the best per column among comparable rows (lower is better "
+            "for MSE, NLPD, CRPS, calibration error and seconds; coverage: closest "
+            "to its nominal level; ELBO/obs is not bolded, the bounds of different "
+            "models are not comparable; seconds and foot skate leave out reference "
+            "and point forecasters). **These results predate the one scoring path "
+            "of `docs/protocol.md`**: MSE, NLPD and CRPS are per observation in "
+            "units of the pooled training statistics over the simulated frames, "
+            "every channel counted (constant ones too); MSE (thesis) normalises "
+            "each test sequence by its own statistics only for presets trained "
+            "per sequence (presets trained with global normalisation are in pooled "
+            "training units), and controlled presets read the test sequence's true "
+            f"future root motion. {paths}"
+        )
+    return (
+        "Cells are mean ± standard error over seeds (n = seeds that finished); "
+        "**bold** is the best per column among comparable rows (lower is better for "
+        "MSE, NLPD, CRPS, calibration error and seconds; coverage: closest to its "
+        "nominal level; ELBO/obs is not bolded, the bounds of different models are "
+        "not comparable; seconds and foot skate leave out reference and point "
+        "forecasters). Honest protocol (`docs/protocol.md`): MSE, NLPD, CRPS and "
+        "coverage are per observation over the simulated frames and the channels "
+        "that move in training, in units of the training statistics of the test "
+        "sequence's class, whatever normalisation the preset trained with; MSE "
+        "(thesis) is the reference thesis's convention (each test sequence "
+        "normalised by its own statistics, every channel, seed frames included). "
+        "A preset marked † reads the test sequence's true future root motion "
+        "(oracle control); MSE (auto u) is its forecast with the seed window's "
+        f"mean root motion held instead. {paths}"
+    )
+
+
 def render_markdown(  # noqa: ANN201
     ds,  # noqa: ANN001
     *,
@@ -420,17 +494,7 @@ def render_markdown(  # noqa: ANN201
     ]
     if ds.attrs.get("suite_description"):
         out += [str(ds.attrs["suite_description"]), ""]
-    out += [
-        "Cells are mean ± standard error over seeds (n = seeds that finished); "
-        "**bold** is the best per column (lower is better for MSE, NLPD, CRPS, "
-        "calibration error and seconds; higher for ELBO/obs; coverage: closest to "
-        "its nominal level). MSE, NLPD and CRPS are per observation, in units "
-        "normalised with the *training* statistics, over the simulated frames only "
-        "(seed frames excluded); MSE (thesis) is the reference thesis's convention "
-        "(each test sequence normalised by its own statistics, seed frames "
-        f"included). {ds.attrs.get('num_paths', '?')} sample paths per forecast.",
-        "",
-    ]
+    out += [_caption(ds), ""]
     from rgp_zoo.bench.thesis_tables import thesis_sections
 
     out += thesis_sections(ds)
@@ -438,21 +502,25 @@ def render_markdown(  # noqa: ANN201
         out += [f"## {group}", ""]
         for d in datasets:
             di = [str(x) for x in ds["dataset"].values].index(d)
-            presets, keep, n_row, cells, bold = _table_rows(ds, di, cols)
+            cols_d = cols
+            if oracle_rows(ds, di) and "mse_autonomous" not in {c.name for c in cols}:
+                cols_d = [*cols, column("mse_autonomous")]
+            presets, keep, n_row, cells, bold = _table_rows(ds, di, cols_d)
             out += [f"### {d}", "", _provenance_line(ds, di), ""]
             if not keep:
                 out += ["No finished tasks.", ""]
             else:
-                out.append("| preset | n | " + " | ".join(c.label for c in cols) + " |")
-                out.append("|---|---:|" + "---:|" * len(cols))
+                labels = " | ".join(c.label for c in cols_d)
+                out.append(f"| preset | n | {labels} |")
+                out.append("|---|---:|" + "---:|" * len(cols_d))
+                oracle = oracle_rows(ds, di)
                 for i in keep:
                     row = [
                         f"**{cells[i, j]}**" if bold[i, j] else cells[i, j]
-                        for j in range(len(cols))
+                        for j in range(len(cols_d))
                     ]
-                    out.append(
-                        f"| {presets[i]} | {n_row[i]} | " + " | ".join(row) + " |"
-                    )
+                    name = f"{presets[i]} †" if i in oracle else presets[i]
+                    out.append(f"| {name} | {n_row[i]} | " + " | ".join(row) + " |")
                 out.append("")
             probs = _problems(ds, di)
             if probs:

@@ -114,6 +114,15 @@ COLUMNS: dict[str, Column] = {
         Column("predict_seconds", "predict s", "lower", "predict_seconds"),
         Column("compile_seconds", "compile s", "lower", "compile_seconds"),
         Column("foot_skate", "foot skate cm/s", "lower", "foot_skate"),
+        Column("mse_autonomous", "MSE (auto u)", "lower", "mse_autonomous"),
+        Column("nlpd_autonomous", "NLPD (auto u)", "lower", "nlpd_autonomous"),
+        Column("rmse_original", "RMSE (orig. units)", "lower", "rmse_original"),
+        Column("kstep_rmse", "k-step RMSE", "lower", "kstep_rmse"),
+        Column("kstep_nlpd", "k-step NLPD", "lower", "kstep_nlpd"),
+        Column("kstep_crps", "k-step CRPS", "lower", "kstep_crps"),
+        Column(
+            "kstep_rmse_original", "k-step RMSE (orig.)", "lower", "kstep_rmse_original"
+        ),
     ]
 }
 _COVERAGE = re.compile(r"^coverage_(\d{1,3})$")

@@ -101,7 +101,8 @@ def test_best_is_bold_by_orientation(fake: Path) -> None:
     assert rows["a"][0] == "2" and rows["c"][0] == "1"
     assert rows["a"][1] == "**0.110 ± 0.010**"
     assert not rows["b"][1].startswith("**") and not rows["c"][1].startswith("**")
-    assert rows["b"][2].startswith("**3.000") and not rows["a"][2].startswith("**")
+    # ELBO/obs: bounds of different models are not comparable, never bolded
+    assert rows["b"][2].startswith("3.000") and "**" not in rows["a"][2]
     assert rows["c"][3] == "**0.880**"  # n = 1: no s.e.
     assert not rows["b"][3].startswith("**")  # 1.00 is farther from 0.9
     assert "_Provenance: rgp_zoo" in md and "commit `0123456789ab`" in md
@@ -198,3 +199,38 @@ def test_generated_pages_build_under_sphinx_w(tiny, tmp_path, doubles) -> None: 
     assert r.returncode == 0, r.stdout + r.stderr
     html = (tmp_path / "html" / "results" / "tiny.html").read_text()
     assert "bands_sine.png" in html and "<table" in html
+
+
+def test_bold_only_among_comparable_rows_and_oracle_rows_marked(tmp_path: Path) -> None:
+    import json
+
+    from rgp_zoo.bench.store import read_results
+
+    def rec(preset, seed, mse, fit, oracle=0.0):  # noqa: ANN001, ANN202
+        r = _record(preset, seed, mse=mse, elbo=1.0, cov90=0.9)
+        r["fit_seconds"] = fit
+        r["metrics"].update(
+            oracle_control=oracle, mse_autonomous=mse * 3, channels_excluded=0.0
+        )
+        return r
+
+    recs = [
+        rec("frozen", 0, 2.0, 1e-5), rec("frozen", 1, 2.0, 1e-5),
+        rec("gp", 0, 0.4, 30.0, oracle=1.0), rec("gp", 1, 0.5, 31.0, oracle=1.0),
+        rec("ar", 0, 0.6, 0.2), rec("ar", 1, 0.6, 0.3),
+    ]
+    folder = _results(tmp_path / "r", recs)
+    ds = read_results(folder)
+    ds.attrs["metrics"] = json.dumps(["mse", "fit_seconds"])
+    ds.attrs["preset_configs"] = json.dumps(
+        {"frozen": {"architecture": "zero_velocity"}, "gp": {"architecture": "gp_narx"},
+         "ar": {"architecture": "ridge_ar"}}
+    )
+    md = render_markdown(ds)
+    rows = _rows(md)
+    assert "**" not in rows["frozen"][2]  # the fastest, but a frozen pose
+    assert rows["ar"][2].startswith("**")  # the fastest learned forecaster
+    assert rows["gp †"][1].startswith("**0.450")  # best MSE, read oracle controls
+    assert rows["gp †"][3] == "**1.350 ± 0.150**"  # MSE (auto u), for oracle rows
+    assert "| preset | n | MSE | fit s | MSE (auto u) |" in md
+    assert "oracle control" in md and "docs/protocol.md" in md
