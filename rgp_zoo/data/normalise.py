@@ -57,13 +57,31 @@ class Normaliser:
 
     @classmethod
     def fit(cls, sequences: list[Sequence], *, normalise_u: bool = True) -> Normaliser:
-        """Pool statistics over all steps of ``sequences``."""
+        """Pool statistics over all steps of ``sequences``.
+
+        The statistics are computed stably at any magnitude (see
+        :func:`_mean_std`): values near 1e160 give a finite std, not an overflow.
+
+        Raises:
+            DataValidationError: no sequence, sequences of different ``D_y`` or
+                ``D_u``, or statistics that are still not finite.
+        """
+        if not isinstance(sequences, SequenceBatch):
+            sequences = list(sequences)
+            if not sequences:
+                raise DataValidationError(
+                    "Normaliser.fit needs at least one sequence, got none"
+                )
+            sequences = SequenceBatch(sequences)  # checks shared D_y / D_u
+        names = ", ".join(repr(n) for n in sequences.names[:3])
+        where = f"sequences {names}{', ...' if len(sequences) > 3 else ''}"
         y = np.concatenate([s.y for s in sequences], axis=0)
+        y_mean, y_std = _mean_std(y, f"y of {where}")
         u_mean = u_std = None
-        if normalise_u and sequences[0].has_control:
+        if normalise_u and sequences.has_control:
             u = np.concatenate([s.u for s in sequences], axis=0)
-            u_mean, u_std = u.mean(axis=0), u.std(axis=0)
-        return cls(y.mean(axis=0), y.std(axis=0), u_mean, u_std)
+            u_mean, u_std = _mean_std(u, f"u of {where}")
+        return cls(y_mean, y_std, u_mean, u_std)
 
     @property
     def y_scale(self) -> np.ndarray:
@@ -95,17 +113,61 @@ class Normaliser:
         return u * (self.u_std + self.eps) + self.u_mean
 
     def transform(self, seq: Sequence) -> Sequence:
-        """Normalise a sequence (y and, if fitted, u)."""
+        """Normalise a sequence (y and, if fitted, u).
+
+        Raises:
+            DataValidationError: ``D_y`` differs from the fitted one, or the
+                normalised values overflow (a sequence far larger than the
+                statistics' scale).
+        """
         if seq.D_y != self.y_mean.shape[0]:
             raise DataValidationError(
-                f"sequence {seq.name!r} has D_y={seq.D_y} but the normaliser was fitted "
-                f"on D_y={self.y_mean.shape[0]}"
+                f"sequence {seq.name!r} has D_y={seq.D_y} but the normaliser was "
+                f"fitted on D_y={self.y_mean.shape[0]}"
             )
-        return seq.with_arrays(self.transform_y(seq.y), self.transform_u(seq.u))
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            y, u = self.transform_y(seq.y), self.transform_u(seq.u)
+        for what, raw, out in (("y", seq.y, y), ("u", seq.u, u)):
+            if out is not None and not np.all(np.isfinite(out)):
+                t, d = np.argwhere(~np.isfinite(out))[0]
+                scale = self.y_scale if what == "y" else self.u_std + self.eps
+                raise DataValidationError(
+                    f"sequence {seq.name!r}: normalising {what} overflows at step {t}, "
+                    f"channel {d} (value {raw[t, d]:.6g}; the statistics' scale is "
+                    f"{scale[d]:.6g})"
+                )
+        return seq.with_arrays(y, u)
 
     def inverse(self, seq: Sequence) -> Sequence:
         """Undo :meth:`transform` exactly."""
         return seq.with_arrays(self.inverse_y(seq.y), self.inverse_u(seq.u))
+
+
+def _mean_std(x: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel mean and std of ``x (T, D)``, without overflow.
+
+    Each channel is divided by the power of two at or above its largest
+    magnitude before the (two-pass) moments and multiplied back after: the squares
+    are of values in [-2, 2], and scaling by a power of two is exact, so ordinary
+    data get the same bits as ``x.mean(0)``, ``x.std(0)``.
+
+    Raises:
+        DataValidationError: a statistic is still not finite (names ``what``).
+    """
+    peak = np.max(np.abs(x), axis=0)
+    _, exponent = np.frexp(np.where(peak > 0, peak, 1.0))
+    # 2^1024 is inf and 2^-1075 is 0: clipped, |x / scale| stays below 2
+    scale = np.ldexp(np.ones_like(peak), np.clip(exponent, -1020, 1023))
+    with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+        z = x / scale
+        mean, std = z.mean(axis=0) * scale, z.std(axis=0) * scale
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std))):
+        d = int(np.flatnonzero(~(np.isfinite(mean) & np.isfinite(std)))[0])
+        raise DataValidationError(
+            f"normalisation statistics of {what} are not finite: channel {d} has "
+            f"mean {mean[d]} and std {std[d]} (largest |value| {peak[d]:.6g})"
+        )
+    return mean, std
 
 
 def fit_normalisers(
@@ -125,11 +187,11 @@ def fit_normalisers(
             ``"none"``.
         reference: for ``"global"``/``"per_class"``, the training batch whose
             statistics are used.
+        normalise_u: also normalise controls.
 
     Raises:
         DataValidationError: ``"per_class"`` with an unlabelled sequence or a
             class that has no reference sequence.
-        normalise_u: also normalise controls.
     """
     if scheme == "per_sequence":
         return [Normaliser.fit([s], normalise_u=normalise_u) for s in batch]
@@ -176,4 +238,6 @@ def normalise_batch(
         raise DataValidationError(
             f"{len(normalisers)} normalisers for a batch of {len(batch)} sequences"
         )
-    return SequenceBatch(n.transform(s) for n, s in zip(normalisers, batch, strict=True))
+    return SequenceBatch(
+        n.transform(s) for n, s in zip(normalisers, batch, strict=True)
+    )

@@ -87,20 +87,59 @@ def _read_tank(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return u.T.astype(np.float64), y.T.astype(np.float64)
 
 
-def _read_table(path: Path, *, delimiter: str | None, skip_header: int) -> np.ndarray:
+def _read_table(
+    path: Path, *, delimiter: str | None, skip_header: int, columns: int
+) -> np.ndarray:
+    """The first ``columns`` columns of a numeric text table, ``(T, columns)``.
+
+    Lines are split on ``delimiter`` (``None``: whitespace) after ``skip_header``
+    lines; ``#`` starts a comment; blank lines are skipped; columns past
+    ``columns`` are not read (the Cascaded Tanks file leaves its ``Ts`` column
+    empty after the first row).
+
+    Raises:
+        DataValidationError: an unreadable file, a row with too few columns, an
+            entry that is not a number, or a non-finite one (NaN/inf), each as
+            ``file:line column k`` (lines and columns counted from 1).
+    """
     try:
-        a = np.genfromtxt(path, delimiter=delimiter, skip_header=skip_header)
-    except ValueError as e:
-        raise DataValidationError(f"{path}: malformed numeric table ({e})") from None
-    return np.atleast_2d(a)
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as e:
+        raise DataValidationError(f"{path}: cannot read the table ({e})") from None
+    rows: list[list[float]] = []
+    for lineno, line in enumerate(lines[skip_header:], start=skip_header + 1):
+        text = line.split("#", 1)[0]
+        if not text.strip():
+            continue
+        fields = [f.strip() for f in text.split(delimiter)]
+        if len(fields) < columns:
+            raise DataValidationError(
+                f"{path}:{lineno}: expected {columns} numeric columns, found "
+                f"{len(fields)} ({line.strip()!r})"
+            )
+        row = []
+        for k, tok in enumerate(fields[:columns], start=1):
+            try:
+                v = float(tok)
+            except ValueError:
+                raise DataValidationError(
+                    f"{path}:{lineno} column {k}: {tok!r} is not a number"
+                ) from None
+            if not np.isfinite(v):
+                raise DataValidationError(
+                    f"non-finite value (nan/inf) at {path}:{lineno} column {k} "
+                    f"({tok!r})"
+                )
+            row.append(v)
+        rows.append(row)
+    if not rows:
+        raise DataValidationError(f"{path}: no data rows after {skip_header} header "
+                                  "line(s)")
+    return np.asarray(rows, dtype=np.float64)
 
 
 def _two_columns(path: Path, skip_header: int = 0, delimiter: str | None = None):
-    a = _read_table(path, delimiter=delimiter, skip_header=skip_header)
-    if a.ndim != 2 or a.shape[1] < 2 or not np.isfinite(a[:, :2]).all():
-        raise DataValidationError(
-            f"{path}: expected 2 numeric columns (input, output), got shape {a.shape}"
-        )
+    a = _read_table(path, delimiter=delimiter, skip_header=skip_header, columns=2)
     return a[:, :1].copy(), a[:, 1:2].copy()
 
 
@@ -114,11 +153,8 @@ def _read_gas(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def _read_cascaded(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Read ``u (2048, 1)``, ``y (2048, 1)``: estimation then validation."""
-    a = _read_table(path, delimiter=",", skip_header=1)
-    if a.ndim != 2 or a.shape[1] < 4 or not np.isfinite(a[:, :4]).all():
-        raise DataValidationError(
-            f"{path}: expected columns uEst,uVal,yEst,yVal,Ts; got shape {a.shape}"
-        )
+    # columns uEst, uVal, yEst, yVal, Ts (only the first row has Ts)
+    a = _read_table(path, delimiter=",", skip_header=1, columns=4)
     u = np.concatenate([a[:, 0], a[:, 1]])[:, None]
     y = np.concatenate([a[:, 2], a[:, 3]])[:, None]
     return u, y

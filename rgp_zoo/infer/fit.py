@@ -34,7 +34,12 @@ from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.keys import KeyPool, pooled_keys
 from rgp_zoo.infer.packing import PACK_MAX_SIZE, ParamPacking
-from rgp_zoo.models.base import FittedModel
+from rgp_zoo.models.base import (
+    FittedModel,
+    as_training_batch,
+    max_data_magnitude,
+    train_signature,
+)
 
 __all__ = [
     "DivergenceError",
@@ -42,6 +47,7 @@ __all__ = [
     "batch_schedule",
     "clear_step_cache",
     "fit_svi",
+    "initial_param_shapes",
     "prepare_svi",
     "step_cache_info",
     "svi_loss",
@@ -78,21 +84,49 @@ class DivergenceError(FloatingPointError):
         last_finite_elbo: the last finite ELBO per observation (NaN if none).
         bad_params: parameter names that are non-finite after that step.
         bad_terms: ELBO terms (site names) that were non-finite at that step.
+        bad_grads: parameter names whose gradient was non-finite at that step.
+        learning_rate: the learning rate of that step (``None``: unknown).
+        note: what else is known (a diagnosis that could not be completed, the
+            largest training value); empty when nothing.
     """
 
     def __init__(
         self, step: int, last_finite_elbo: float, bad_params: list[str],
-        bad_terms: list[str],
+        bad_terms: list[str], *, bad_grads: list[str] | None = None,
+        learning_rate: float | None = None, note: str = "",
     ) -> None:
         self.step, self.last_finite_elbo = step, last_finite_elbo
         self.bad_params, self.bad_terms = bad_params, bad_terms
-        super().__init__(
-            f"SVI diverged at step {step}: loss became non-finite (last finite ELBO "
-            f"per observation {last_finite_elbo:.6g}); non-finite ELBO terms: "
-            f"{bad_terms or 'none identified'}; non-finite parameters after the step: "
-            f"{bad_params or 'none'}. Try a smaller learning rate, a larger jitter or "
-            "a larger initial noise."
+        self.bad_grads = list(bad_grads or [])
+        self.learning_rate, self.note = learning_rate, note
+        known = learning_rate is not None
+        at = f" (learning rate {learning_rate:g})" if known else ""
+        lr_hint = "a smaller learning rate" + (
+            f" than {learning_rate:g}" if known else ""
         )
+        super().__init__(
+            f"SVI diverged at step {step}{at}: loss became non-finite (last finite "
+            f"ELBO per observation {last_finite_elbo:.6g}); non-finite ELBO terms: "
+            f"{bad_terms or 'none identified'}; non-finite gradients: "
+            f"{self.bad_grads or 'none identified'}; non-finite parameters after the "
+            f"step: {bad_params or 'none'}.{' ' + note if note else ''} Try "
+            f"{lr_hint}, a larger jitter or a larger initial noise."
+        )
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # the default (cls, (message,)) cannot rebuild the keyword attributes
+        return _rebuild_divergence, (
+            self.step, self.last_finite_elbo, self.bad_params, self.bad_terms,
+            self.bad_grads, self.learning_rate, self.note,
+        )
+
+
+def _rebuild_divergence(
+    step: int, last_finite_elbo: float, bad_params: list[str], bad_terms: list[str],
+    bad_grads: list[str], learning_rate: float | None, note: str,
+) -> DivergenceError:
+    return DivergenceError(step, last_finite_elbo, bad_params, bad_terms,
+                           bad_grads=bad_grads, learning_rate=learning_rate, note=note)
 
 
 def batch_schedule(n: int, batch_size: int | None, steps: int, seed: int) -> np.ndarray:
@@ -122,22 +156,57 @@ def _nonfinite(tree: dict[str, Any]) -> list[str]:
     )
 
 
-def _numpy_params(params: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Constrained params as NumPy arrays, one per name.
+def _flat_params(params: dict[str, Any]) -> dict[str, Any]:
+    """Parameters with one entry per array.
 
     A dict-valued site (``flax_module`` registers one nested dict under
     ``name$params``) becomes one entry per leaf, ``name$params/<path>``.
     """
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, Any] = {}
     for k, v in params.items():
         if isinstance(v, dict):
             for path, leaf in jax.tree_util.tree_flatten_with_path(v)[0]:
-                out[k + "".join(f"/{getattr(p, 'key', p)}" for p in path)] = (
-                    np.asarray(leaf)
-                )
+                out[k + "".join(f"/{getattr(p, 'key', p)}" for p in path)] = leaf
         else:
-            out[k] = np.asarray(v)
+            out[k] = v
     return out
+
+
+def _numpy_params(params: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Constrained params as NumPy arrays, one per name (:func:`_flat_params`)."""
+    return {k: np.asarray(v) for k, v in _flat_params(params).items()}
+
+
+def initial_param_shapes(
+    arch: Any, train: SequenceBatch, config: Any, *, seed: int = 0
+) -> dict[str, tuple[int, ...]]:
+    """Names and shapes of the parameters :func:`fit_svi` returns, untrained.
+
+    The parameters of a fit of ``arch`` to ``train`` with ``config``. NumPyro's
+    initialisation and the constraint transforms are traced with
+    :func:`jax.eval_shape`: nothing is compiled or run (the data-dependent
+    initial values of ``arch.init_params`` are computed, on the host).
+
+    Returns:
+        ``{name: shape}``, named as :attr:`FittedModel.params
+        <rgp_zoo.models.base.FittedModel.params>` are.
+    """
+    data_np = arch.training_data(train, config)
+    axes = {k: arch.batch_axis(k) for k in data_np}
+    n_total = n_units(data_np, axes)
+    init_params = {
+        k: jnp.asarray(v) for k, v in arch.init_params(data_np, config, seed).items()
+    }
+    svi = SVI(arch.model, arch.guide, optax_to_numpyro(optax.identity()),
+              TraceMeanField_ELBO(), config=config, n_total=n_total)
+
+    def constrained(k, batch, init_params):  # noqa: ANN001, ANN202
+        return svi.get_params(svi.init(k, batch, init_params=init_params))
+
+    shapes = jax.eval_shape(constrained, jax.random.PRNGKey(seed),
+                            {k: jnp.asarray(v) for k, v in data_np.items()},
+                            init_params or None)
+    return {k: tuple(v.shape) for k, v in _flat_params(shapes).items()}
 
 
 @dataclass
@@ -438,6 +507,7 @@ def fit_svi(
         DivergenceError: the loss became NaN/inf.
     """
     t_start = time.perf_counter()
+    train = as_training_batch(train, f"{arch.name} fit_svi")
     data_np = arch.training_data(train, config)
     setup = prepare_svi(arch, data_np, config, train_config, seed=seed)
     step, data, tfs = setup.step, setup.data, setup.transforms
@@ -504,33 +574,110 @@ def fit_svi(
         n_obs=n_obs,
         fit_seconds=time.perf_counter() - t_start,
         compile_seconds=compile_seconds,
+        train_signature=train_signature(train),
     )
 
 
 def _diagnose(
-    snapshot, losses, setup, step_keys, schedule, lrs, masks, arch, config,  # noqa: ANN001
-    last_finite,  # noqa: ANN001
+    snapshot: tuple[int, Any, Any], losses: list[jax.Array], setup: SVISetup,
+    step_keys: np.ndarray, schedule: np.ndarray, lrs: list[float],
+    masks: list[Any], arch: Any, config: Any, last_finite: float,
 ) -> None:
-    """Replay from the last good snapshot to the first bad step and raise."""
+    """Raise :class:`DivergenceError` for the first non-finite loss.
+
+    The first non-finite loss after the last good ``snapshot``: the step is found
+    from the recorded losses; the parameters before it are replayed from the
+    snapshot with the same (jitted) step, and the ELBO terms and gradients of the
+    failed step are evaluated under ``jit`` like the step itself.
+    Eagerly they would not be: a Cholesky of concrete non-finite or huge values
+    raises :class:`~rgp_zoo.gp.linalg.CholeskyError`, and NumPyro validates a
+    distribution's concrete parameters (``... got invalid loc parameter``), so
+    the divergence would be reported as that error. Whatever goes wrong while
+    diagnosing is put in the error's note: the result is always a
+    :class:`DivergenceError`.
+    """
     start, up, opt_state = snapshot
-    finite = last_finite
-    n_obs = setup.n_obs
-    for i in range(start, len(losses)):
-        prev_up = _copy_tree(up)
-        up, opt_state, loss = setup.step(
-            up, opt_state, step_keys[i], setup.data, schedule[i], lrs[i], masks[i],
-            setup.transforms,
+    tail = np.asarray(jnp.stack(losses[start:]))
+    bad = int(start + np.flatnonzero(~np.isfinite(tail))[0])
+    finite = float(-tail[bad - start - 1] / setup.n_obs) if bad > start else last_finite
+    bad_params: list[str] = []
+    bad_terms: list[str] = []
+    bad_grads: list[str] = []
+    notes: list[str] = []
+    try:
+        for i in range(start, bad):
+            up, opt_state, _ = setup.step(
+                up, opt_state, step_keys[i], setup.data, schedule[i], lrs[i],
+                masks[i], setup.transforms,
+            )
+        before = setup.unpack(up)
+        bad_terms, bad_grads = _bad_terms_and_grads(
+            arch, config, setup, before, step_keys[bad], schedule[bad]
         )
-        if not np.isfinite(float(loss)):
-            idx = jnp.asarray(schedule[i])
-            batch = setup.data if setup.full_batch else minibatch(
-                setup.data, idx, setup.batch_axes)
-            # the failed step's own draws: the same keys and particles
-            terms = svi_loss(
-                arch, config, setup.n_total, TraceMeanField_ELBO(
-                    num_particles=setup.elbo.num_particles, sum_sites=False),
-            )(setup.unpack(prev_up), step_keys[i], batch, setup.transforms)
-            bad_terms = sorted(k for k, v in terms.items() if not np.isfinite(float(v)))
-            raise DivergenceError(i, finite, _nonfinite(setup.unpack(up)), bad_terms)
-        finite = float(-loss / n_obs)
-    raise DivergenceError(len(losses) - 1, finite, _nonfinite(setup.unpack(up)), [])
+        up, opt_state, _ = setup.step(
+            up, opt_state, step_keys[bad], setup.data, schedule[bad], lrs[bad],
+            masks[bad], setup.transforms,
+        )
+        bad_params = _nonfinite(setup.unpack(up))
+    except Exception as exc:  # noqa: BLE001 - the divergence is the error to report
+        notes.append(
+            f"(The failed step could not be fully diagnosed: {type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})"
+        )
+    peak = _largest_value(setup.data)
+    if peak is not None:
+        notes.append(peak)
+    raise DivergenceError(
+        bad, finite, bad_params, bad_terms, bad_grads=bad_grads,
+        learning_rate=float(lrs[bad]), note=" ".join(notes),
+    )
+
+
+def _bad_terms_and_grads(
+    arch: Any, config: Any, setup: SVISetup, uparams: dict[str, Any],
+    key: np.ndarray, idx: np.ndarray,
+) -> tuple[list[str], list[str]]:
+    """The non-finite ELBO terms (site names) and gradients (parameter names).
+
+    At ``uparams``, with the draws of ``key``, the minibatch ``idx`` and the
+    particles of the step, evaluated under ``jit``.
+    """
+    terms_fn = svi_loss(arch, config, setup.n_total, TraceMeanField_ELBO(
+        num_particles=setup.elbo.num_particles, sum_sites=False))
+    full_batch, axes = setup.full_batch, setup.batch_axes
+
+    def terms_and_grads(up, k, data, idx, tfs):  # noqa: ANN001, ANN202
+        batch = data if full_batch else minibatch(data, idx, axes, mode="clip")
+
+        def total(up):  # noqa: ANN001, ANN202
+            terms = terms_fn(up, k, batch, tfs)
+            return sum(jnp.sum(v) for v in terms.values()), terms
+
+        (_, terms), grads = jax.value_and_grad(total, has_aux=True)(up)
+        return terms, grads
+
+    terms, grads = jax.jit(terms_and_grads)(
+        uparams, key, setup.data, idx, setup.transforms
+    )
+    return _nonfinite(terms), _nonfinite(grads)
+
+
+def _largest_value(data: dict[str, jax.Array]) -> str | None:
+    """A note on an overflowing value in the training data, else ``None``.
+
+    Given when the largest magnitude exceeds :func:`max_data_magnitude` (an
+    outlier the divergence may come from).
+    """
+    peaks = {
+        k: float(jnp.max(jnp.abs(v))) for k, v in data.items()
+        if jnp.issubdtype(v.dtype, jnp.floating) and v.size
+    }
+    if not peaks:
+        return None
+    name = max(peaks, key=peaks.__getitem__)
+    if not peaks[name] > max_data_magnitude():
+        return None
+    return (
+        f"The training data {name!r} holds values up to {peaks[name]:.3g}, whose "
+        "squares overflow: normalise the data or remove the outliers."
+    )

@@ -40,6 +40,11 @@ class Prediction:
         s = np.asarray(self.samples)
         if s.ndim != 3:
             raise ValueError(f"samples must be (S, T, D), got shape {s.shape}")
+        if s.shape[0] < 1:
+            raise ValueError(
+                f"a Prediction needs at least one sample path, got samples of shape "
+                f"{s.shape} (S = 0)"
+            )
         if not 0 <= self.seed_length <= s.shape[1]:
             raise ValueError(
                 f"seed_length={self.seed_length} outside [0, T={s.shape[1]}]"

@@ -9,19 +9,31 @@ closed-form baselines implement ``fit`` directly.
 
 Configuration is a frozen, keyword-only dataclass per architecture; it travels to
 ``model``/``guide`` as a static keyword argument, never as traced arrays.
+
+Every subclass's ``fit`` and ``predict`` are checked at the boundary (wrapped once
+per class by :meth:`Architecture.__init_subclass__`, so the architectures need not
+repeat it): ``fit`` takes a non-empty :class:`SequenceBatch` (a list of sequences is
+converted; an empty one raises :class:`DataValidationError`) whose channels are of a
+trainable magnitude, and records :func:`train_signature` on the fitted model;
+``predict`` takes a :class:`Sequence` with the trained ``D_y`` and ``num_paths >= 1``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 import json
+import numbers
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
+from rgp_zoo.data.errors import DataValidationError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.infer.config import TrainConfig
+from rgp_zoo.infer.config import ConfigError, TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 
 __all__ = [
@@ -32,17 +44,204 @@ __all__ = [
     "SVIArchitecture",
     "config_from_dict",
     "EXECUTION_ONLY",
+    "as_training_batch",
+    "check_magnitude",
     "config_identity",
     "config_to_dict",
+    "max_data_magnitude",
+    "train_signature",
 ]
-
-
-class ConfigError(ValueError):
-    """A model or training configuration is invalid (says which field and why)."""
 
 
 class IncompatibleDataError(ValueError):
     """The data does not suit the architecture (e.g. controls needed, none given)."""
+
+
+#: the typical magnitude allowed is √(largest float) times this: squares of such
+#: values, divided by a variance floor of 1e-6 and summed over a million
+#: observations, stay finite
+_MAGNITUDE_HEADROOM = 1e-6
+
+
+def max_data_magnitude() -> float:
+    """The largest typical magnitude that ``fit`` and ``predict`` accept.
+
+    A channel's median ``|value|`` may be at most ``√(max float) · 1e-6`` in the
+    float type JAX computes in (float64: 1.3e148; float32, without x64: 1.8e13).
+    """
+    import jax
+
+    dtype = jax.dtypes.canonicalize_dtype(np.float64)
+    return float(np.sqrt(np.finfo(dtype).max)) * _MAGNITUDE_HEADROOM
+
+
+def check_magnitude(seq: Sequence, where: str, limit: float | None = None) -> None:
+    """Refuse a sequence whose channels are too large to train on or simulate.
+
+    A channel's typical magnitude (median ``|value|`` over its steps) above
+    ``limit`` (default :func:`max_data_magnitude`) means un-normalised data whose
+    squares overflow in the ELBO and the kernels; one outlier in a channel of
+    ordinary values is left to the training loop (it diverges, and
+    :class:`~rgp_zoo.infer.fit.DivergenceError` says where).
+
+    Raises:
+        DataValidationError: naming ``where``, the sequence, the channel, its
+            magnitude and the limit.
+    """
+    limit = max_data_magnitude() if limit is None else limit
+    for what, arr, names in (("y", seq.y, seq.y_names), ("u", seq.u, seq.u_names)):
+        if arr is None:
+            continue
+        typical = np.median(np.abs(arr), axis=0)
+        bad = np.flatnonzero(typical > limit)
+        if bad.size:
+            d = int(bad[0])
+            raise DataValidationError(
+                f"{where}: sequence {seq.name!r}: {what} channel {d} ({names[d]!r}) "
+                f"has typical magnitude (median |value|) {typical[d]:.3g}, above "
+                f"the {limit:.3g} whose squares the model can compute without "
+                "overflow; normalise the data first (rgp_zoo.data.normalise)"
+            )
+
+
+def as_training_batch(train: Any, where: str) -> SequenceBatch:
+    """``train`` as a non-empty :class:`SequenceBatch`.
+
+    A list or tuple of sequences, or one sequence, is converted.
+
+    Raises:
+        DataValidationError: empty, not sequences, or inconsistent sequences
+            (the message starts with ``where``).
+    """
+    if isinstance(train, SequenceBatch):
+        return train
+    if isinstance(train, Sequence):
+        return SequenceBatch([train])
+    if isinstance(train, list | tuple):
+        if not train:
+            raise DataValidationError(
+                f"{where}: the training data is empty (an empty {type(train).__name__}"
+                "); pass a SequenceBatch of at least one Sequence"
+            )
+        try:
+            return SequenceBatch(train)
+        except DataValidationError as exc:
+            raise DataValidationError(f"{where}: {exc}") from None
+    raise DataValidationError(
+        f"{where}: the training data must be a SequenceBatch (or a list of "
+        f"Sequence), got {type(train).__name__}"
+    )
+
+
+def train_signature(batch: SequenceBatch) -> dict[str, Any]:
+    """What a fit's parameter shapes may depend on, JSON-ready.
+
+    ``D_y``, ``D_u``, the channel names, the sequence lengths and labels (see
+    :meth:`Architecture.param_shapes`).
+    """
+    return {
+        "D_y": batch.D_y,
+        "D_u": batch.D_u,
+        "y_names": [str(n) for n in batch[0].y_names],
+        "u_names": [str(n) for n in batch[0].u_names],
+        "lengths": [int(t) for t in batch.lengths],
+        "labels": [None if s.label is None else str(s.label) for s in batch],
+    }
+
+
+def _signature_batch(signature: dict[str, Any]) -> SequenceBatch:
+    """Random data of the shapes of ``signature`` (:func:`train_signature`).
+
+    Sequences of its dimensions, channel names, lengths and labels.
+    """
+    d_y, d_u = int(signature["D_y"]), int(signature["D_u"])
+    lengths, labels = signature["lengths"], signature["labels"]
+    if len(labels) != len(lengths):
+        raise ValueError(f"{len(lengths)} lengths but {len(labels)} labels")
+    rng = np.random.default_rng(0)
+    return SequenceBatch(
+        Sequence(
+            rng.standard_normal((int(t), d_y)),
+            rng.standard_normal((int(t), d_u)) if d_u else None,
+            name=f"signature{i}",
+            y_names=tuple(signature["y_names"]),
+            u_names=tuple(signature["u_names"]) if d_u else (),
+            label=label,
+        )
+        for i, (t, label) in enumerate(zip(lengths, labels, strict=True))
+    )
+
+
+def _trained_d_y(fitted: Any) -> int | None:
+    """The ``D_y`` ``fitted`` was trained on, when it records it."""
+    d_y = getattr(fitted, "train_signature", {}).get("D_y")
+    if d_y is None and "d_y" in getattr(fitted, "extras", {}):
+        d_y = fitted.extras["d_y"]
+    try:
+        return None if d_y is None else int(d_y)
+    except (TypeError, ValueError):
+        return None
+
+
+def _checked_fit(fit: Callable[..., Any]) -> Callable[..., Any]:
+    """``fit`` with its training data checked and its signature recorded."""
+    if getattr(fit, "_boundary_checked", False):
+        return fit
+
+    @functools.wraps(fit)
+    def checked(self: Architecture, train: Any, *args: Any, **kwargs: Any) -> Any:
+        where = f"{self.name}.fit"
+        batch = as_training_batch(train, where)
+        for seq in batch:
+            check_magnitude(seq, where)
+        fitted = fit(self, batch, *args, **kwargs)
+        if isinstance(fitted, FittedModel) and not fitted.train_signature:
+            fitted.train_signature = train_signature(batch)
+        return fitted
+
+    checked._boundary_checked = True  # type: ignore[attr-defined]
+    return checked
+
+
+def _checked_predict(predict: Callable[..., Any]) -> Callable[..., Any]:
+    """``predict`` with its sequence, ``num_paths`` and ``D_y`` checked."""
+    if getattr(predict, "_boundary_checked", False):
+        return predict
+    sig = inspect.signature(predict)
+
+    @functools.wraps(predict)
+    def checked(
+        self: Architecture, fitted: Any, sequence: Any, *args: Any, **kwargs: Any
+    ) -> Any:
+        where = f"{self.name}.predict"
+        if not isinstance(sequence, Sequence):
+            raise DataValidationError(
+                f"{where}: the sequence to forecast must be a Sequence, got "
+                f"{type(sequence).__name__}"
+            )
+        try:
+            bound = sig.bind(self, fitted, sequence, *args, **kwargs)
+        except TypeError:  # let the method report its own signature error
+            return predict(self, fitted, sequence, *args, **kwargs)
+        bound.apply_defaults()
+        if "num_paths" in bound.arguments:
+            s = bound.arguments["num_paths"]
+            if isinstance(s, bool) or not isinstance(s, numbers.Integral) or s < 1:
+                raise ConfigError(
+                    f"{where}: num_paths (S, the sample paths) must be an integer "
+                    f">= 1, got {s!r}"
+                )
+        d_y = _trained_d_y(fitted)
+        if d_y is not None and sequence.D_y != d_y:
+            raise IncompatibleDataError(
+                f"{where}: sequence {sequence.name!r} has D_y={sequence.D_y} but the "
+                f"model was trained on D_y={d_y} output channels"
+            )
+        check_magnitude(sequence, where)
+        return predict(self, fitted, sequence, *args, **kwargs)
+
+    checked._boundary_checked = True  # type: ignore[attr-defined]
+    return checked
 
 
 #: dataclass field metadata of a config field that changes how a fit is computed
@@ -120,6 +319,9 @@ class FittedModel:
         fit_seconds: wall time of fitting, compile included.
         compile_seconds: wall time of the first (compiling) step.
         extras: architecture-specific arrays needed at prediction (NumPy).
+        train_signature: what the model was trained on (:func:`train_signature`:
+            ``D_y``, ``D_u``, channel names, lengths, labels), recorded by ``fit``;
+            empty when unknown (a model loaded from an older checkpoint).
     """
 
     architecture: str
@@ -130,6 +332,7 @@ class FittedModel:
     fit_seconds: float = 0.0
     compile_seconds: float = 0.0
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    train_signature: dict[str, Any] = field(default_factory=dict)
 
     @property
     def final_elbo_per_obs(self) -> float:
@@ -160,7 +363,8 @@ class Architecture:
     """Base class of registry entries.
 
     Subclasses set ``name``, ``description``, ``Config`` and implement ``fit`` and
-    ``predict``.
+    ``predict``; each subclass's own ``fit`` and ``predict`` are wrapped with the
+    boundary checks of the module docstring.
     """
 
     name: ClassVar[str]
@@ -170,6 +374,24 @@ class Architecture:
     needs_control: ClassVar[bool] = False
     #: whether predictions carry a spread (False for point forecasters)
     probabilistic: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "fit" in cls.__dict__:
+            cls.fit = _checked_fit(cls.__dict__["fit"])
+        if "predict" in cls.__dict__:
+            cls.predict = _checked_predict(cls.__dict__["predict"])
+
+    def param_shapes(
+        self, config: Any, signature: dict[str, Any]
+    ) -> dict[str, tuple[int, ...]] | None:
+        """Names and shapes of :attr:`FittedModel.params`, derived untrained.
+
+        After a fit to data of ``signature`` (:func:`train_signature`);
+        ``None`` when the architecture cannot say (checkpoints are then checked
+        against the manifest they were saved with only).
+        """
+        return None
 
     def default_config(self, **overrides: Any) -> Any:
         """The architecture's config with ``overrides`` applied."""
@@ -248,6 +470,19 @@ class SVIArchitecture(Architecture):
     ) -> dict[str, np.ndarray]:
         """Data-dependent initial values of ``numpyro.param`` sites (constrained)."""
         return {}
+
+    def param_shapes(
+        self, config: Any, signature: dict[str, Any]
+    ) -> dict[str, tuple[int, ...]] | None:
+        """The parameter shapes NumPyro's initialisation gives.
+
+        On random data of ``signature``'s dimensions, names and lengths, traced
+        abstractly: nothing is compiled (see
+        :func:`rgp_zoo.infer.fit.initial_param_shapes`).
+        """
+        from rgp_zoo.infer.fit import initial_param_shapes
+
+        return initial_param_shapes(self, _signature_batch(signature), config)
 
     def n_obs(self, data: dict[str, np.ndarray], config: Any) -> int:
         """Scalar observations in ``data`` (the ELBO is reported per observation)."""
