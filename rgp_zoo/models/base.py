@@ -44,6 +44,7 @@ __all__ = [
     "SVIArchitecture",
     "config_from_dict",
     "EXECUTION_ONLY",
+    "IDENTITY_WHEN_SET",
     "as_training_batch",
     "check_magnitude",
     "config_identity",
@@ -255,14 +256,27 @@ def config_to_dict(config: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(config), default=list))
 
 
+# field metadata: a field added after results were committed enters a config's
+# identity only when it differs from its default, so the results of configs that
+# leave it at the default keep their hash (their behaviour is unchanged)
+IDENTITY_WHEN_SET = "identity_when_set"
+
+
 def config_identity(config: Any) -> dict[str, Any]:
-    """:func:`config_to_dict` without the :data:`EXECUTION_ONLY` fields (at any
-    depth): what identifies the model and its fit, e.g. for result hashes."""
+    """What identifies a model and its fit, e.g. for result hashes.
+
+    :func:`config_to_dict` without the :data:`EXECUTION_ONLY` fields (at any
+    depth) and without :data:`IDENTITY_WHEN_SET` fields at their default.
+    """
     out = config_to_dict(config)
 
     def drop(obj: Any, d: dict[str, Any]) -> None:
         for f in dataclasses.fields(obj):
             if f.metadata.get(EXECUTION_ONLY):
+                d.pop(f.name, None)
+            elif f.metadata.get(IDENTITY_WHEN_SET) and getattr(obj, f.name) == (
+                f.default
+            ):
                 d.pop(f.name, None)
             elif dataclasses.is_dataclass(getattr(obj, f.name)) and isinstance(
                 d.get(f.name), dict
