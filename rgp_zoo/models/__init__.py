@@ -38,8 +38,10 @@ def _build_registry() -> dict[str, Architecture]:
     from rgp_zoo.models.gp_narx import GPNARX
     from rgp_zoo.models.gp_ssm import GPSSM
     from rgp_zoo.models.latent_rgp import LatentRGP
-    from rgp_zoo.models.narx_skeleton import SkeletonNARX
+    from rgp_zoo.models.mean_forecast import MeanForecast
     from rgp_zoo.models.mixed import MixedMotion
+    from rgp_zoo.models.narx_skeleton import SkeletonNARX
+    from rgp_zoo.models.ridge_ar import RidgeAR
 
     entries: list[Architecture] = [
         GPNARX(),
@@ -48,6 +50,8 @@ def _build_registry() -> dict[str, Architecture]:
         SkeletonNARX(),
         ZeroVelocity(),
         LinearAR(),
+        RidgeAR(),
+        MeanForecast(),
         GRUBaseline(),
         MixedMotion(),
     ]

@@ -31,7 +31,19 @@ The one-step predictive is Student-t with :math:`2a_n` degrees of freedom, locat
 :math:`x^\top\mu_d` and squared scale :math:`(b_{n,d}/a_n)(1 + x^\top\Lambda^{-1}x)`
 (Gaussian with variance :math:`\sigma_d^2(1 + x^\top\Lambda^{-1}x)` for fixed noise).
 The exact log evidence per observation is stored as the (one-entry) ELBO trace: for a
-conjugate model the ELBO at the exact posterior *is* the log evidence. Sample paths:
+conjugate model the ELBO at the exact posterior *is* the log evidence.
+With ``penalise_bias=False`` the bias has a flat prior (ridge with an unpenalised
+intercept): :math:`\Lambda = X^\top X + \alpha\,\mathrm{diag}(1,\dots,1,0)`, the
+penalty term of :math:`b_{n,d}` leaves the bias out, and integrating the bias out
+costs one observation (:math:`a_n = a_0 + (N-1)/2`; the evidence is relative to the
+improper prior, so it ranks ``alpha`` but is not a normalised density).
+``alpha="evidence"`` maximises the log evidence summed over outputs over
+:math:`\log\alpha` (type-II maximum likelihood; MacKay 1992): with
+:math:`Z^\top Z = V\mathrm{diag}(e)V^\top` (``Z`` the penalised design) every term is
+a sum over the eigenvalues, so a coarse log grid and a bounded 1-D refinement cost
+one eigendecomposition. With ``noise="fixed"``, ``noise_std="evidence"`` profiles
+each output's noise variance out: :math:`\sigma_d^2 = (\lVert Y_d - X\mu_d\rVert^2 +
+\alpha\lVert\mu_d\rVert^2)/N` (:math:`N-1` with a flat bias). Sample paths:
 each path draws :math:`(\sigma^2, W)` once from the posterior and free-simulates
 with noise (``lax.scan`` over time, vectorised over paths). Cost:
 ``O(N P^2 + P^3)`` to fit (``P`` regressors), ``O(S H P D)`` to simulate.
@@ -51,7 +63,8 @@ log-likelihood, not an ELBO, so it is stored as ``extras["train_loglik_trace"]``
 the ELBO trace is left empty (``elbo_per_obs`` not applicable).
 
 References: Martinez, Black & Romero (2017), *On human motion prediction using
-recurrent neural networks*; Cho et al. (2014) for the GRU.
+recurrent neural networks*; Cho et al. (2014) for the GRU; MacKay (1992), *Bayesian
+interpolation*, for the evidence maximisation.
 """
 
 from __future__ import annotations
@@ -115,6 +128,14 @@ def _check_positive(name: str, value: Any) -> None:
         raise ConfigError(f"{name} must be a positive number, got {value!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise ConfigError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _check_positive_or_evidence(name: str, value: Any) -> None:
+    if isinstance(value, str):
+        raise ConfigError(
+            f"{name} must be a finite number > 0 or {EVIDENCE!r}, got {value!r}"
+        )
+    _check_positive(name, value)
 
 
 def _check_output_dim(name: str, sequence: Sequence, d_y: int) -> None:
@@ -218,6 +239,17 @@ class ZeroVelocity(Architecture):
 # ------------------------------------------------------------------ linear AR
 
 
+#: the value of ``LinearARConfig.alpha`` / ``noise_std`` that asks for type-II ML
+EVIDENCE = "evidence"
+#: where the evidence maximisation looks for alpha: a coarse log grid over
+#: [1e-6, 1e8] (4 points per decade), then a bounded 1-D refinement between the
+#: best grid point's neighbours
+_EVIDENCE_LOG10_GRID = (-6.0, 8.0, 57)  # (first, last, points)
+#: noise-variance floor of ``noise_std="evidence"`` (a noise-free output would
+#: give σ² = 0 and an infinite evidence)
+_MIN_EVIDENCE_VAR = 1e-12
+
+
 @dataclass(frozen=True, kw_only=True)
 class LinearARConfig:
     """Bayesian linear autoregression.
@@ -227,42 +259,66 @@ class LinearARConfig:
         lag_u: control lags ``L_u >= 0``; ``None`` = 1 when the training data has
             controls, 0 otherwise (resolved at fit, stored in ``extras["lag_u"]``).
         alpha: prior precision of the weights relative to the noise (ridge
-            penalty), ``w | σ² ~ N(0, σ²/alpha I)``; > 0.
+            penalty), ``w | σ² ~ N(0, σ²/alpha I)``; > 0, or ``"evidence"``: the
+            value maximising the closed-form log evidence summed over outputs
+            (type-II maximum likelihood; stored in ``extras["alpha"]``).
         include_bias: append a constant regressor.
+        penalise_bias: put the bias under the same prior as the weights (the
+            original behaviour); ``False``: a flat prior on the bias (unpenalised,
+            as ridge on centred data; needs ``include_bias``). The evidence is then
+            relative to that improper prior (defined up to its constant, so it
+            still ranks ``alpha`` and ``noise_std``).
         noise: ``"nig"`` (conjugate inverse-gamma prior on each output's noise
             variance, ``a0``, ``b0``) or ``"fixed"`` (``noise_std``).
         a0, b0: inverse-gamma shape and scale (> 0; ``"nig"`` only). The defaults
             are weak (prior mean of σ² undefined, mode ≈ 1e-3).
         noise_std: the fixed noise standard deviation (required for ``"fixed"``,
-            must be ``None`` for ``"nig"``).
+            must be ``None`` for ``"nig"``); ``"evidence"``: each output's noise
+            variance maximising the evidence (jointly with ``alpha`` when that is
+            ``"evidence"`` too).
     """
 
     lag_y: int = 2
     lag_u: int | None = None
-    alpha: float = 1e-2
+    alpha: float | Literal["evidence"] = 1e-2
     include_bias: bool = True
+    penalise_bias: bool = True
     noise: Literal["nig", "fixed"] = "nig"
     a0: float = 1e-3
     b0: float = 1e-3
-    noise_std: float | None = None
+    noise_std: float | Literal["evidence"] | None = None
 
     def __post_init__(self) -> None:
         _check_int("LinearARConfig.lag_y", self.lag_y, 1)
         if self.lag_u is not None:
             _check_int("LinearARConfig.lag_u", self.lag_u, 0)
-        _check_positive("LinearARConfig.alpha", self.alpha)
+        if self.alpha != EVIDENCE:
+            _check_positive_or_evidence("LinearARConfig.alpha", self.alpha)
         _check_positive("LinearARConfig.a0", self.a0)
         _check_positive("LinearARConfig.b0", self.b0)
+        for flag in ("include_bias", "penalise_bias"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ConfigError(
+                    f"LinearARConfig.{flag} must be a bool, got {getattr(self, flag)!r}"
+                )
+        if not self.penalise_bias and not self.include_bias:
+            raise ConfigError(
+                "LinearARConfig.penalise_bias=False needs include_bias=True (there is "
+                "no bias to leave unpenalised)"
+            )
         if self.noise == "nig":
             if self.noise_std is not None:
                 raise ConfigError(
                     "LinearARConfig.noise_std is only used with noise='fixed'; got "
-                    f"noise_std={self.noise_std} with noise='nig'"
+                    f"noise_std={self.noise_std!r} with noise='nig'"
                 )
         elif self.noise == "fixed":
             if self.noise_std is None:
-                raise ConfigError("LinearARConfig noise='fixed' needs noise_std > 0")
-            _check_positive("LinearARConfig.noise_std", self.noise_std)
+                raise ConfigError(
+                    "LinearARConfig noise='fixed' needs noise_std > 0 or 'evidence'"
+                )
+            if self.noise_std != EVIDENCE:
+                _check_positive_or_evidence("LinearARConfig.noise_std", self.noise_std)
         else:
             raise ConfigError(
                 f"LinearARConfig.noise must be 'nig' or 'fixed', got {self.noise!r}"
@@ -318,6 +374,94 @@ def _linear_rollout(
     return ys
 
 
+@dataclass(frozen=True)
+class _EvidenceTerms:
+    """The log evidence of :class:`LinearAR` as a function of ``alpha``, cheaply.
+
+    With ``Z`` the penalised design (``X`` with its bias column, or the centred
+    ``X_c`` and ``Y_c`` when the bias is flat) and ``ZᵀZ = V diag(e) Vᵀ``, the terms
+    of the evidence that depend on ``alpha`` are
+
+    * ``log|Λ| = Σ_i log(e_i + alpha)`` (+ ``log n`` for a flat bias, constant),
+    * ``quad_d = ‖y_d − Xμ_d‖² + alpha‖μ_d‖² = ‖Y_d‖² − Σ_i c_id² / (e_i + alpha)``
+      with ``c = Vᵀ Zᵀ Y`` (the ridge identity ``yᵀ(I − Z(ZᵀZ + αI)⁻¹Zᵀ)y``),
+
+    one eigendecomposition for every ``alpha`` (of the smaller Gram matrix: the
+    missing ``p_w − r`` eigenvalues are 0).
+
+    Attributes:
+        e: eigenvalues ``(r,)``.
+        c2: ``c² (r, D)``.
+        yy: ``‖Y_d‖² (D,)``.
+        p_w: penalised regressors.
+        n_eff: observations less the flat bias's one.
+    """
+
+    e: np.ndarray
+    c2: np.ndarray
+    yy: np.ndarray
+    p_w: int
+    n_eff: int
+
+    @classmethod
+    def build(
+        cls, x: np.ndarray, y: np.ndarray, config: LinearARConfig
+    ) -> _EvidenceTerms:
+        """From the design ``x (n, P)`` (bias column included) and ``y (n, D)``."""
+        if config.include_bias and not config.penalise_bias:
+            z, y = x[:, :-1] - x[:, :-1].mean(axis=0), y - y.mean(axis=0)
+            n_eff = x.shape[0] - 1
+        else:
+            z, n_eff = x, x.shape[0]
+        if z.shape[0] < z.shape[1]:
+            e, u = np.linalg.eigh(z @ z.T)
+            c2 = np.maximum(e, 0.0)[:, None] * (u.T @ y) ** 2
+        else:
+            e, v = np.linalg.eigh(z.T @ z)
+            c2 = (v.T @ (z.T @ y)) ** 2
+        return cls(np.maximum(e, 0.0), c2, np.sum(y**2, axis=0), z.shape[1], n_eff)
+
+    def log_evidence(self, log_alpha: float, config: LinearARConfig) -> float:
+        """Log evidence summed over outputs, up to a constant in ``alpha``."""
+        alpha = math.exp(log_alpha)
+        d = self.yy.shape[0]
+        quad = np.maximum(self.yy - np.sum(self.c2 / (self.e[:, None] + alpha), 0), 0.0)
+        logdet = np.sum(np.log(self.e + alpha)) + (
+            self.p_w - self.e.shape[0]
+        ) * log_alpha
+        prior = 0.5 * d * (self.p_w * log_alpha - logdet)
+        if config.noise == "nig":
+            a_n = float(config.a0) + 0.5 * self.n_eff
+            return float(prior - a_n * np.sum(np.log(float(config.b0) + 0.5 * quad)))
+        if config.noise_std == EVIDENCE:  # σ_d² = quad_d / n_eff profiled out
+            var = np.maximum(quad / self.n_eff, _MIN_EVIDENCE_VAR)
+            return float(prior - 0.5 * self.n_eff * np.sum(np.log(var)))
+        return float(prior - 0.5 * np.sum(quad) / float(config.noise_std) ** 2)
+
+
+def _evidence_alpha(terms: _EvidenceTerms, config: LinearARConfig) -> float:
+    """Type-II ML ``alpha``: the best of a coarse log grid, then a bounded refine.
+
+    The log evidence is maximised over ``log alpha`` (a grid of
+    :data:`_EVIDENCE_LOG10_GRID`, then :func:`scipy.optimize.minimize_scalar`
+    between the best grid point's neighbours; the evidence can be multimodal in
+    ``alpha``, which the grid guards against).
+    """
+    from scipy.optimize import minimize_scalar
+
+    first, last, points = _EVIDENCE_LOG10_GRID
+    grid = np.linspace(first, last, points) * math.log(10.0)
+    values = np.asarray([terms.log_evidence(t, config) for t in grid])
+    i = int(np.nanargmax(values))
+    lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, points - 1)]
+    res = minimize_scalar(
+        lambda t: -terms.log_evidence(t, config), bounds=(lo, hi), method="bounded",
+        options={"xatol": 1e-8},
+    )
+    best = float(res.x) if -res.fun >= values[i] else float(grid[i])
+    return math.exp(best)
+
+
 class LinearAR(Architecture):
     """Bayesian linear autoregression on the GP-NARX lagged inputs (closed form)."""
 
@@ -352,10 +496,12 @@ class LinearAR(Architecture):
         """Closed-form posterior (``train_config`` and ``seed`` are unused).
 
         Stores in ``extras``: ``w_mean (P, D)``, ``precision_chol (P, P)`` (lower
-        Cholesky factor of Λ), ``a_n ()``, ``b_n (D,)`` (``"nig"``) or
-        ``noise_var (D,)`` (``"fixed"``), and the resolved ``lag_y``, ``lag_u``,
-        ``d_y``, ``d_u``. The ELBO trace holds the exact log evidence per
-        observation.
+        Cholesky factor of Λ), ``alpha ()`` (the value used: the configured one or
+        the evidence maximiser), ``a_n ()``, ``b_n (D,)`` (``"nig"``) or
+        ``noise_var (D,)`` (``"fixed"``; per output with ``noise_std="evidence"``),
+        and the resolved ``lag_y``, ``lag_u``, ``d_y``, ``d_u``. The ELBO trace
+        holds the exact log evidence per observation (with ``penalise_bias=False``
+        relative to the flat bias prior, see the module docstring).
         """
         start = time.perf_counter()
         self.check_data(train, config)
@@ -367,15 +513,26 @@ class LinearAR(Architecture):
         y = y.astype(np.float64)
         n, p = x.shape
         d = y.shape[1]
-        alpha = float(config.alpha)
-        precision = x.T @ x + alpha * np.eye(p)
+        flat_bias = config.include_bias and not config.penalise_bias
+        p_w, n_eff = p - int(flat_bias), n - int(flat_bias)
+        penalty = np.eye(p)
+        if flat_bias:
+            penalty[-1, -1] = 0.0
+        if config.alpha == EVIDENCE:
+            alpha = _evidence_alpha(_EvidenceTerms.build(x, y, config), config)
+        else:
+            alpha = float(config.alpha)
+        precision = x.T @ x + alpha * penalty
         chol = np.linalg.cholesky(precision)
         mu = np.linalg.solve(precision, x.T @ y)  # (P, D)
-        quad = np.sum((y - x @ mu) ** 2, axis=0) + alpha * np.sum(mu**2, axis=0)
-        logdet_ratio = p * math.log(alpha) - 2.0 * np.sum(np.log(np.diag(chol)))
+        quad = np.sum((y - x @ mu) ** 2, axis=0) + alpha * np.sum(
+            mu[:p_w] ** 2, axis=0
+        )
+        logdet_ratio = p_w * math.log(alpha) - 2.0 * np.sum(np.log(np.diag(chol)))
         extras: dict[str, np.ndarray] = {
             "w_mean": mu,
             "precision_chol": chol,
+            "alpha": np.asarray(alpha),
             "lag_y": np.asarray(config.lag_y),
             "lag_u": np.asarray(lag_u),
             "d_y": np.asarray(train.D_y),
@@ -383,19 +540,22 @@ class LinearAR(Architecture):
         }
         if config.noise == "nig":
             a0, b0 = float(config.a0), float(config.b0)
-            a_n = a0 + 0.5 * n
+            a_n = a0 + 0.5 * n_eff
             b_n = b0 + 0.5 * quad
             extras["a_n"] = np.asarray(a_n)
             extras["b_n"] = b_n
             log_ev = (
-                -0.5 * n * math.log(2 * math.pi) + 0.5 * logdet_ratio
+                -0.5 * n_eff * math.log(2 * math.pi) + 0.5 * logdet_ratio
                 + a0 * math.log(b0) - a_n * np.log(b_n) + gammaln(a_n) - gammaln(a0)
             )
         else:
-            var = float(config.noise_std) ** 2
-            extras["noise_var"] = np.full(d, var)
+            if config.noise_std == EVIDENCE:
+                var = np.maximum(quad / n_eff, _MIN_EVIDENCE_VAR)  # (D,)
+            else:
+                var = np.full(d, float(config.noise_std) ** 2)
+            extras["noise_var"] = var
             log_ev = (
-                -0.5 * n * math.log(2 * math.pi * var) + 0.5 * logdet_ratio
+                -0.5 * n_eff * np.log(2 * math.pi * var) + 0.5 * logdet_ratio
                 - 0.5 * quad / var
             )
         return FittedModel(

@@ -1,5 +1,7 @@
 """Baselines: zero-velocity, Bayesian linear AR, GRU (known answers, determinism)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -235,6 +237,11 @@ def test_linear_ar_controls_drive_rollout_and_determinism():
         ({"noise": "fixed", "noise_std": -1.0}, r"noise_std must be"),
         ({"noise_std": 0.1}, r"only used with noise='fixed'"),
         ({"b0": float("nan")}, r"b0 must be a finite number"),
+        ({"alpha": "evidense"}, r"alpha must be a finite number > 0 or 'evidence'"),
+        ({"noise_std": "evidence"}, r"only used with noise='fixed'"),
+        ({"noise": "fixed", "noise_std": "ml"}, r"noise_std must be .* 'evidence'"),
+        ({"penalise_bias": False, "include_bias": False}, r"needs include_bias=True"),
+        ({"penalise_bias": 0}, r"penalise_bias must be a bool"),
     ],
 )
 def test_linear_ar_config_errors(kw, match):
@@ -246,6 +253,149 @@ def test_linear_ar_lag_u_without_controls():
     train, _ = sine(0)
     with pytest.raises(IncompatibleDataError, match=r"lag_u=2 > 0"):
         LinearAR().fit(train, LinearARConfig(lag_u=2))
+
+
+# ------------------------------------------------- linear AR: flat bias, evidence
+
+
+def _offset_batch(n_seq=3, t=60, offset=5.0):
+    """The ARX system shifted by a constant: a penalised bias would be shrunk."""
+    return SequenceBatch(
+        _linear_control(30 + i, t).with_arrays(
+            _linear_control(30 + i, t).y + offset, _linear_control(30 + i, t).u
+        )
+        for i in range(n_seq)
+    )
+
+
+def _flat_bias_posterior(x, y, alpha):
+    xb = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    penalty = alpha * np.diag(np.r_[np.ones(x.shape[1]), 0.0])
+    return xb, xb.T @ xb + penalty, np.linalg.solve(xb.T @ xb + penalty, xb.T @ y)
+
+
+def test_linear_ar_unpenalised_bias_is_centred_ridge():
+    batch = _offset_batch()
+    cfg = LinearARConfig(lag_y=2, lag_u=1, alpha=3.0, penalise_bias=False)
+    fitted = LinearAR().fit(batch, cfg)
+    x, y = narx_dataset(batch, 2, 1)
+    _, _, mu = _flat_bias_posterior(x, y, 3.0)
+    np.testing.assert_allclose(fitted.extras["w_mean"], mu, rtol=1e-9)
+    # = ridge on centred data, intercept ȳ − x̄ᵀw
+    xc, yc = x - x.mean(0), y - y.mean(0)
+    w = np.linalg.solve(xc.T @ xc + 3.0 * np.eye(x.shape[1]), xc.T @ yc)
+    np.testing.assert_allclose(mu[:-1], w, rtol=1e-9)
+    np.testing.assert_allclose(mu[-1], y.mean(0) - x.mean(0) @ w, rtol=1e-9)
+    # integrating the flat bias out costs one observation
+    assert float(fitted.extras["a_n"]) == pytest.approx(1e-3 + (len(y) - 1) / 2)
+    # the old default still penalises the bias (results stay reproducible)
+    old = LinearAR().fit(batch, LinearARConfig(lag_y=2, lag_u=1, alpha=3.0))
+    xb = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    mu_old = np.linalg.solve(xb.T @ xb + 3.0 * np.eye(xb.shape[1]), xb.T @ y)
+    np.testing.assert_allclose(old.extras["w_mean"], mu_old, rtol=1e-9)
+    assert float(old.extras["alpha"]) == 3.0
+
+
+def test_linear_ar_flat_bias_evidence_is_the_vague_prior_limit():
+    # a bias prior N(0, σ²/α_b): log evidence − ½ log(α_b / 2πσ²) → the flat-prior
+    # evidence as α_b → 0 (the correction is O(α_b); 1e-7 leaves ~1e-7 relative)
+    batch = _offset_batch(n_seq=1, t=30, offset=2.0)
+    cfg = LinearARConfig(
+        lag_y=1, lag_u=1, alpha=0.5, penalise_bias=False, noise="fixed", noise_std=0.2
+    )
+    fitted = LinearAR().fit(batch, cfg)
+    x, y = narx_dataset(batch, 1, 1)
+    a_b, var = 1e-7, 0.04
+    cov = var * (np.eye(len(x)) + x @ x.T / 0.5 + np.ones((len(x), len(x))) / a_b)
+    log_ev = sum(
+        stats.multivariate_normal(cov=cov).logpdf(y[:, d])
+        - 0.5 * np.log(a_b / (2 * np.pi * var))
+        for d in range(2)
+    )
+    assert fitted.elbo_trace[0] == pytest.approx(log_ev / y.size, rel=1e-6)
+
+
+def _mackay_alpha(x, y, *, flat_bias, noise_var=None, a0=1e-3, b0=1e-3):
+    """MacKay's (1992) fixed point for one α shared by the outputs.
+
+    ``α ← D γ / Σ_d ‖μ_d‖² / s_d`` with ``γ = Σ e_i/(e_i + α)`` (``e`` the penalised
+    Gram's eigenvalues) and ``s_d`` the noise variance: fixed, ``b_n,d / a_n``
+    (inverse-gamma noise integrated out) or ``quad_d / N_eff`` (profiled).
+    """
+    xb = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+    n, d = y.shape
+    n_eff = n - 1 if flat_bias else n
+    z = x - x.mean(0) if flat_bias else xb
+    e = np.linalg.eigvalsh(z.T @ z)
+    p_w = z.shape[1]
+    alpha = 1.0
+    for _ in range(500):
+        penalty = alpha * np.diag(np.r_[np.ones(x.shape[1]), 0.0 if flat_bias else 1.0])
+        mu = np.linalg.solve(xb.T @ xb + penalty, xb.T @ y)
+        w = mu[:p_w]
+        quad = np.sum((y - xb @ mu) ** 2, 0) + alpha * np.sum(w**2, 0)
+        if noise_var == "profile":
+            s = quad / n_eff
+        elif noise_var is None:
+            s = (b0 + 0.5 * quad) / (a0 + 0.5 * n_eff)
+        else:
+            s = np.full(d, noise_var)
+        gamma = np.sum(e / (e + alpha))
+        new = d * gamma / np.sum(np.sum(w**2, 0) / s)
+        if abs(new - alpha) < 1e-13 * alpha:
+            break
+        alpha = new
+    return alpha
+
+
+@pytest.mark.parametrize("flat_bias", [False, True])
+def test_linear_ar_evidence_alpha_maximises_the_evidence(flat_bias):
+    batch = SequenceBatch([_linear_control(40 + i, 40) for i in range(2)])
+    cfg = LinearARConfig(
+        lag_y=4, lag_u=3, alpha="evidence", penalise_bias=not flat_bias
+    )
+    fitted = LinearAR().fit(batch, cfg)
+    alpha = float(fitted.extras["alpha"])
+    # a fine grid of fixed-α fits, ±1.5 decades around the optimum
+    grid = alpha * np.logspace(-1.5, 1.5, 301)
+    ev = [
+        LinearAR().fit(batch, replace(cfg, alpha=float(a))).elbo_trace[0] for a in grid
+    ]
+    assert fitted.elbo_trace[0] >= max(ev) - 1e-12
+    assert abs(np.log10(grid[int(np.argmax(ev))] / alpha)) <= 0.01  # a grid step
+    # and it is MacKay's fixed point (inverse-gamma noise integrated out)
+    x, y = narx_dataset(batch, 4, 3)
+    want = _mackay_alpha(x, y, flat_bias=flat_bias)
+    assert alpha == pytest.approx(want, rel=1e-5)
+
+
+def test_linear_ar_evidence_with_fixed_and_profiled_noise():
+    batch = _offset_batch(n_seq=2, t=50)
+    x, y = narx_dataset(batch, 3, 2)
+    base = dict(lag_y=3, lag_u=2, penalise_bias=False, noise="fixed")
+    fixed = LinearAR().fit(
+        batch, LinearARConfig(alpha="evidence", noise_std=0.1, **base)
+    )
+    assert float(fixed.extras["alpha"]) == pytest.approx(
+        _mackay_alpha(x, y, flat_bias=True, noise_var=0.01), rel=1e-5
+    )
+    prof = LinearAR().fit(
+        batch, LinearARConfig(alpha="evidence", noise_std="evidence", **base)
+    )
+    alpha = float(prof.extras["alpha"])
+    assert alpha == pytest.approx(
+        _mackay_alpha(x, y, flat_bias=True, noise_var="profile"), rel=1e-5
+    )
+    # each output's noise variance is its evidence maximiser, quad_d / (N − 1)
+    xb, _, mu = _flat_bias_posterior(x, y, alpha)
+    quad = np.sum((y - xb @ mu) ** 2, 0) + alpha * np.sum(mu[:-1] ** 2, 0)
+    np.testing.assert_allclose(prof.extras["noise_var"], quad / (len(y) - 1), rtol=1e-8)
+    for factor in (0.9, 1.1):  # any other (shared) noise level has less evidence
+        std = float(np.sqrt(prof.extras["noise_var"].mean() * factor))
+        other = LinearAR().fit(
+            batch, LinearARConfig(alpha=alpha, noise_std=std, **base)
+        )
+        assert other.elbo_trace[0] < prof.elbo_trace[0]
 
 
 # ------------------------------------------------------------ GRU
