@@ -157,8 +157,8 @@ def model_normalisers(
 
 
 # departures of a seed window's mean within this many training spreads are read as
-# motion, not as a person's offset. narx_mocap, seed 0, honest MSE on 35_05-08 /
-# 02_01: training centring 0.449 0.438 0.458 0.689 / 18.5; 1 spread 0.532 0.666
+# motion, not as a person's offset. narx_mocap, seed 0, honest MSE over the 56
+# moving channels on 35_05-08 / 02_01: training centring 0.449 0.438 0.458 0.689 / 18.5; 1 spread 0.532 0.666
 # 0.600 0.787 / 3.61; 3 spreads 0.449 0.438 0.458 0.693 / 3.64
 OFFSET_SPREADS = 3.0
 

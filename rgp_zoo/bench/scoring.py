@@ -14,12 +14,11 @@ whatever normalisation a preset trained with:
   statistics and the seed frames are counted (Table 4.1 of the reference thesis).
 
 Channels that never move in training (zero training variance: in CMU mocap the
-clavicles and fingers) have no training scale: every score of the simulated frames
-(MSE, NLPD, CRPS, coverage, calibration error) leaves them out — a constant channel
-would count as perfectly covered, and another person's offset on it would be
-divided by the ``1e-5`` floor. The thesis MSE keeps all channels, as the thesis
-did (each sequence's own statistics map a constant channel to zero). The number
-left out is reported (``channels_excluded``).
+clavicles and fingers) carry no information about spread: NLPD, CRPS, coverage and
+calibration error leave them out (a constant channel would count as perfectly
+covered). The MSEs keep every channel, as the thesis did: a forecast that keeps a
+constant channel constant adds nothing to them. The number left out is reported
+(``channels_excluded``).
 
 Cost: ``O(S·T·D·log S)`` per sequence (the CRPS sort).
 """
@@ -111,13 +110,13 @@ class SequenceScore:
     """Scores of one forecast in one convention's units.
 
     Attributes:
-        mse: mean path vs truth over the simulated steps, moving channels.
-        mse_thesis: over every frame (seed frames included) and every channel.
+        mse: mean path vs truth over the simulated steps, every channel.
+        mse_thesis: over every frame (seed frames included), every channel.
         rmse: ``sqrt(mse)``.
         nlpd, crps: per observation over the simulated steps, moving channels.
         coverage: per level, moving channels (NaN for a point forecast).
         calibration_error: mean ``|coverage − level|``.
-        mse_per_step: ``(H,)``, moving channels.
+        mse_per_step: ``(H,)``, every channel.
         crps_per_step: ``(H,)``, moving channels.
     """
 
@@ -179,18 +178,14 @@ def score_paths(
         spread = None
     nan = float("nan")
     return SequenceScore(
-        mse=float(spread.mse) if spread else nan,
+        mse=float(whole.mse),
         mse_thesis=float(whole.mse_thesis),
-        rmse=float(spread.rmse) if spread else nan,
+        rmse=float(whole.rmse),
         nlpd=float(spread.nlpd) if spread else nan,
         crps=float(spread.crps) if spread else nan,
         coverage=_coverage_list(spread.coverage if spread else {}, levels),
         calibration_error=float(spread.calibration_error) if spread else nan,
-        mse_per_step=(
-            np.asarray(spread.mse_per_step, dtype=float)
-            if spread
-            else np.full(whole.horizon, nan)
-        ),
+        mse_per_step=np.asarray(whole.mse_per_step, dtype=float),
         crps_per_step=(
             np.asarray(spread.crps_per_step, dtype=float)
             if spread

@@ -852,9 +852,9 @@ def assemble(
     for k, o in orient.items():
         ds[k].attrs["orientation"] = o
     ds["mse"].attrs["long_name"] = (
-        "MSE of the mean path over the simulated frames and the channels that move "
-        "in training, in units of the training statistics of the sequence's class "
-        "(honest protocol, rgp_zoo.bench.scoring)"
+        "MSE of the mean path over the simulated frames, every channel, in units "
+        "of the training statistics of the sequence's class (honest protocol, "
+        "rgp_zoo.bench.scoring)"
     )
     ds["mse_thesis"].attrs["long_name"] = (
         "MSE of the mean path over every frame (seed included) and channel, each "

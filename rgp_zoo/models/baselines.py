@@ -73,7 +73,7 @@ import functools
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal
 
 import jax
@@ -88,6 +88,7 @@ from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
+    IDENTITY_WHEN_SET,
     Architecture,
     ConfigError,
     FittedModel,
@@ -282,7 +283,8 @@ class LinearARConfig:
     lag_u: int | None = None
     alpha: float | Literal["evidence"] = 1e-2
     include_bias: bool = True
-    penalise_bias: bool = True
+    # added after results were committed: in the identity only when False
+    penalise_bias: bool = field(default=True, metadata={IDENTITY_WHEN_SET: True})
     noise: Literal["nig", "fixed"] = "nig"
     a0: float = 1e-3
     b0: float = 1e-3

@@ -166,9 +166,9 @@ def test_thesis_and_honest_units_by_hand() -> None:
     assert res.per_sequence["mse_thesis"][2] == pytest.approx(thesis, rel=1e-12)
     # honest: run-training statistics only (not the pooled walk+run ones)
     run = Normaliser.fit([s for s in train if s.label == "run"], normalise_u=False)
-    f = slice(10, None)  # simulated frames, moving channels (0 and 1)
+    f = slice(10, None)  # simulated frames, every channel
     honest = np.mean(
-        (run.transform_y(paths).mean(0)[f, :2] - run.transform_y(truth)[f, :2]) ** 2
+        (run.transform_y(paths).mean(0)[f] - run.transform_y(truth)[f]) ** 2
     )
     assert res.per_sequence["mse"][2] == pytest.approx(honest, rel=1e-12)
     assert res.normalisers[2]["honest"].y_mean == pytest.approx(run.y_mean)
@@ -402,7 +402,7 @@ def test_k_step_ahead_pools_segments_seeded_with_true_frames() -> None:
         seed_mean = seq.y[t - 10 : t].mean(0)
         err = norm.transform_y(seed_mean) - norm.transform_y(seq.y[t : t + h])
         # the mean of 16 paths is the seed mean up to its sampling error
-        se += np.sum(err[:, :2] ** 2) / 2  # the moving channels
+        se += np.sum(err**2) / 3  # every channel (the constant one adds 0)
         n += h
     assert r.per_sequence["kstep_mse"][0] == pytest.approx(se / n, rel=0.1)
     assert r.metrics["kstep_rmse"] == pytest.approx(
