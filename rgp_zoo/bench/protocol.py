@@ -65,6 +65,7 @@ from rgp_zoo.data.normalise import Normaliser, fit_normalisers, normalise_batch
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 
 __all__ = [
+    "PROTOCOL_VERSION",
     "ProtocolResult",
     "autonomous_control",
     "best_start",
@@ -77,6 +78,12 @@ __all__ = [
     "restart_seeds",
     "score_fitted",
 ]
+
+# how tasks are simulated and scored: part of every task's hash, so records scored
+# another way are never reused. 1: the harness before the one scoring path; 2: the
+# one scoring path (honest units by class, moving channels, training-statistics
+# controls with oracle flags, causal inputs, per-sequence seeds by name)
+PROTOCOL_VERSION = 2
 
 # scores computed under each convention and kept per sequence
 _SCALARS = ("mse", "rmse", "nlpd", "crps", "calibration_error")
@@ -158,8 +165,9 @@ def model_normalisers(
 
 # departures of a seed window's mean within this many training spreads are read as
 # motion, not as a person's offset. narx_mocap, seed 0, honest MSE over the 56
-# moving channels on 35_05-08 / 02_01: training centring 0.449 0.438 0.458 0.689 / 18.5; 1 spread 0.532 0.666
-# 0.600 0.787 / 3.61; 3 spreads 0.449 0.438 0.458 0.693 / 3.64
+# moving channels on 35_05-08 / 02_01: training centring 0.449 0.438 0.458 0.689
+# / 18.5; 1 spread 0.532 0.666 0.600 0.787 / 3.61; 3 spreads 0.449 0.438 0.458
+# 0.693 / 3.64
 OFFSET_SPREADS = 3.0
 
 

@@ -14,7 +14,9 @@ returns a record (it never raises for a task's own failure):
 
 Failures are recorded, never retried with another seed. :func:`run_suite` skips a
 task whose stored record has the same ``task_hash`` (so a changed preset, budget,
-evaluation setting or dataset recomputes exactly the affected tasks), runs the
+evaluation setting, dataset or scoring protocol —
+:data:`rgp_zoo.bench.protocol.PROTOCOL_VERSION` — recomputes exactly the affected
+tasks), runs the
 rest on an executor, stores each record as it arrives and assembles
 ``results.nc``.
 """
@@ -38,6 +40,7 @@ import numpy as np
 
 from rgp_zoo.bench.errors import TaskTimeoutError
 from rgp_zoo.bench.presets import Preset, canonical_hash
+from rgp_zoo.bench.protocol import PROTOCOL_VERSION
 from rgp_zoo.bench.spec import Registries, SuitePlan
 from rgp_zoo.bench.store import FORMAT_VERSION, ResultStore, assemble, write_results
 
@@ -156,6 +159,7 @@ def base_record(payload: TaskPayload) -> dict[str, Any]:
         "config_hash": payload.config_hash,
         "architecture": payload.preset.architecture,
         "seed_length": payload.preset.protocol.seed_length,
+        "protocol_version": PROTOCOL_VERSION,
         "levels": list(payload.levels),
         "commit": payload.commit,
         "timeout_s": payload.timeout_s,
@@ -388,6 +392,7 @@ def build_payloads(
                     "task_seed": task.seed,
                     "evaluation": suite.evaluation(),
                     "format": FORMAT_VERSION,
+                    "protocol": PROTOCOL_VERSION,
                 }
             )
             out.append(
