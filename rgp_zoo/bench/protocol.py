@@ -496,6 +496,11 @@ def score_fitted(
     moving = moving_channels(train)
     honest_units = scoring_normalisers(train, test, "honest")
     thesis_units = scoring_normalisers(train, test, "thesis")
+    # the thesis re-simulation of per-sequence presets: each test sequence in its
+    # own units, controls too when the preset normalises them
+    thesis_model_units = fit_normalisers(
+        _delayed_batch(test, proto), "per_sequence", normalise_u=proto.normalise_u
+    )
     model_units = model_normalisers(train, test, scheme, proto.normalise_u)
     centring = getattr(proto, "test_centring", None) or "training"
     if centring != "training":
@@ -557,7 +562,7 @@ def score_fitted(
             deterministic=det,
         )
         if scheme == "per_sequence":  # the thesis re-simulated in its own units
-            _, paths_t = simulate(delay_inputs(seq, delay), thesis_units[i], kw)
+            _, paths_t = simulate(delay_inputs(seq, delay), thesis_model_units[i], kw)
         else:
             paths_t = paths
         sc_t = score_paths(

@@ -494,3 +494,43 @@ def test_the_harness_stores_what_score_fitted_computes(tmp_path) -> None:  # noq
     assert float(ds["oracle_control"]) == 0.0  # toy_control's input is exogenous
     assert float(ds["channels_excluded"]) == 0.0
     assert float(ds["mse_autonomous"]) == pytest.approx(float(ds["mse"]))
+
+
+class Spy(SeedMean):
+    """Records the sequences it is asked to forecast."""
+
+    name: ClassVar[str] = "spy"
+    seen: ClassVar[list] = []
+
+    def predict(self, fitted, sequence, **kw) -> Prediction:  # noqa: ANN001, D102
+        Spy.seen.append(sequence)
+        return super().predict(fitted, sequence, **kw)
+
+
+@pytest.mark.parametrize("scheme", ["per_sequence", "global"])
+def test_the_model_sees_controls_in_the_units_it_was_trained_in(scheme) -> None:  # noqa: ANN001
+    train, test = _causal_split()
+    arch = Spy()
+    preset = _preset(scheme)
+    preset.protocol.normalise_u = True
+    Spy.seen.clear()
+    score_fitted(
+        arch,
+        arch.fit(train, arch.Config()),
+        preset,
+        train,
+        test,
+        seed=0,
+        num_paths=4,
+        horizon=None,
+        levels=LEVELS,
+    )
+    # honest simulation: training statistics of u; thesis re-simulation (per
+    # sequence only): the sequence's own, so its u is standardised exactly
+    raw = np.asarray(test[0].u)
+    for seen in Spy.seen:
+        assert abs(float(np.mean(seen.u))) < 0.5 and 0.5 < float(np.std(seen.u)) < 2
+        assert not np.allclose(seen.u, np.concatenate([raw[:1], raw[:-1]]))
+    assert len(Spy.seen) == (2 if scheme == "per_sequence" else 1)
+    if scheme == "per_sequence":
+        assert float(np.std(Spy.seen[1].u)) == pytest.approx(1.0, abs=1e-4)
