@@ -325,6 +325,74 @@ def _thesis_table(ds, di: int) -> list[str]:  # noqa: ANN001
     return lines
 
 
+_TRIAL_NAME = re.compile(r"^(\d{1,3})_\d{1,3}$")
+
+
+def _subject_seed_means(ds, var: str, pi: int, di: int, idx: list[int]):  # noqa: ANN001, ANN202
+    """Per ok seed, the mean of ``var`` over the sequences ``idx``: ``(seeds,)``."""
+    vals = ds[var].values[pi, di][:, idx]
+    if vals.ndim == 3:  # coverage_seq: (seed, sequence, level) -> the 0.9 level
+        levels = np.asarray(ds["level"].values, dtype=float)
+        k = int(np.argmin(np.abs(levels - 0.9)))
+        vals = vals[..., k]
+    ok = ds["status"].values[pi, di] == "ok"
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        per_seed = np.nanmean(vals, axis=1)
+    return per_seed[ok & np.isfinite(per_seed)]
+
+
+def subject_table(ds, di: int) -> list[str]:  # noqa: ANN001
+    """Per-subject honest MSE and 90 % coverage (trials named ``SS_TT``).
+
+    Only for a dataset whose test sequences come from two or more subjects; the
+    first subject is the reference the others' MSE is divided by (for a
+    cross-subject suite, the training subject).
+    """
+    names = [str(n) for n in ds["sequence_name"].values[di] if str(n)]
+    subjects = [m.group(1) if (m := _TRIAL_NAME.match(n)) else None for n in names]
+    if None in subjects or len(set(subjects)) < 2 or "coverage_seq" not in ds:
+        return []
+    order = list(dict.fromkeys(subjects))
+    groups = {sub: [q for q, x in enumerate(subjects) if x == sub] for sub in order}
+    head = " | ".join(
+        f"{sub} MSE | {sub} cov. 90 %" + (f" | {sub} / {order[0]}" if k else "")
+        for k, sub in enumerate(order)
+    )
+    lines = [
+        "",
+        "Per subject (honest MSE and 90 % coverage, mean over the subject's test "
+        f"trials, then mean ± s.e. over seeds; the ratio is to subject {order[0]}'s "
+        "MSE):",
+        "",
+        f"| preset | {head} |",
+        "|---|" + "---:|" * (3 * len(order) - 1),
+    ]
+    status = ds["status"].values[:, di, :]
+    for pi, p in enumerate(str(x) for x in ds["preset"].values):
+        if not (status[pi] == "ok").any():
+            continue
+        cells, ref = [], math.nan
+        for k, sub in enumerate(order):
+            mse = _subject_seed_means(ds, "mse_seq", pi, di, groups[sub])
+            cov = _subject_seed_means(ds, "coverage_seq", pi, di, groups[sub])
+            m, c = _mean_se(mse), _mean_se(cov)
+            cells += [_cell(*m, len(mse), len(mse)), _cell(*c, len(cov), len(cov))]
+            if k == 0:
+                ref = m[0]
+            else:
+                cells.append(_fmt(m[0] / ref) if ref else "—")
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _mean_se(v: np.ndarray) -> tuple[float, float]:
+    if not v.size:
+        return math.nan, math.nan
+    se = float(np.std(v, ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
+    return float(np.mean(v)), se
+
+
 def sequence_stats(
     ds,  # noqa: ANN001
     var: str,
@@ -529,6 +597,9 @@ def render_markdown(  # noqa: ANN201
             th = _thesis_table(ds, di)
             if th:
                 out += [*th, ""]
+            subjects = subject_table(ds, di)
+            if subjects:
+                out += [*subjects, ""]
             for item in (f for f in forecasts if f.dataset == d):
                 if item.kind == "no_strip":
                     out += [f"_{item.alt}_", ""]

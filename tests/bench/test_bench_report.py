@@ -215,16 +215,22 @@ def test_bold_only_among_comparable_rows_and_oracle_rows_marked(tmp_path: Path) 
         return r
 
     recs = [
-        rec("frozen", 0, 2.0, 1e-5), rec("frozen", 1, 2.0, 1e-5),
-        rec("gp", 0, 0.4, 30.0, oracle=1.0), rec("gp", 1, 0.5, 31.0, oracle=1.0),
-        rec("ar", 0, 0.6, 0.2), rec("ar", 1, 0.6, 0.3),
+        rec("frozen", 0, 2.0, 1e-5),
+        rec("frozen", 1, 2.0, 1e-5),
+        rec("gp", 0, 0.4, 30.0, oracle=1.0),
+        rec("gp", 1, 0.5, 31.0, oracle=1.0),
+        rec("ar", 0, 0.6, 0.2),
+        rec("ar", 1, 0.6, 0.3),
     ]
     folder = _results(tmp_path / "r", recs)
     ds = read_results(folder)
     ds.attrs["metrics"] = json.dumps(["mse", "fit_seconds"])
     ds.attrs["preset_configs"] = json.dumps(
-        {"frozen": {"architecture": "zero_velocity"}, "gp": {"architecture": "gp_narx"},
-         "ar": {"architecture": "ridge_ar"}}
+        {
+            "frozen": {"architecture": "zero_velocity"},
+            "gp": {"architecture": "gp_narx"},
+            "ar": {"architecture": "ridge_ar"},
+        }
     )
     md = render_markdown(ds)
     rows = _rows(md)
@@ -234,3 +240,44 @@ def test_bold_only_among_comparable_rows_and_oracle_rows_marked(tmp_path: Path) 
     assert rows["gp †"][3] == "**1.350 ± 0.150**"  # MSE (auto u), for oracle rows
     assert "| preset | n | MSE | fit s | MSE (auto u) |" in md
     assert "oracle control" in md and "docs/protocol.md" in md
+
+
+def test_a_cross_subject_dataset_gets_a_per_subject_table(tmp_path: Path) -> None:
+    from rgp_zoo.bench.report import subject_table
+    from rgp_zoo.bench.store import read_results
+
+    recs = []
+    for seed in (0, 1):
+        r = _record("gp", seed, mse=1.0, elbo=1.0, cov90=0.9)
+        r["per_sequence"] = {
+            "names": ["35_05", "35_06", "02_01"],
+            "mse": [0.4, 0.6 + 0.1 * seed, 3.0],
+            "mse_thesis": [0.3, 0.3, 0.5],
+            "coverage": [
+                [0.5, 0.8, 0.9, 0.95],
+                [0.5, 0.8, 0.7, 0.95],
+                [0.2, 0.3, 0.4, 0.5],
+            ],
+        }
+        recs.append(r)
+    ds = read_results(_results(tmp_path / "r", recs))
+    lines = subject_table(ds, 0)
+    assert (
+        "| preset | 35 MSE | 35 cov. 90 % | 02 MSE | 02 cov. 90 % | 02 / 35 |" in lines
+    )
+    row = next(line for line in lines if line.startswith("| gp |"))
+    # 35: seed means 0.5 and 0.55 -> 0.525 ± 0.025; coverage (0.9 + 0.7) / 2
+    assert row == (
+        "| gp | 0.525 ± 0.025 | 0.800 ± 0.000 | 3.000 ± 0.000 | 0.400 ± 0.000 | 5.714 |"
+    )
+    assert (
+        subject_table(
+            read_results(
+                _results(
+                    tmp_path / "s", [_record("gp", 0, mse=1.0, elbo=1.0, cov90=0.9)]
+                )
+            ),
+            0,
+        )
+        == []
+    )  # one "subject"
