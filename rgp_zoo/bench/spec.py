@@ -45,6 +45,7 @@ import dataclasses
 import fnmatch
 import importlib
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -689,21 +690,13 @@ def check_suite(
             plan.groups[name] = str(getattr(info, "group", "") or "")
         except Exception:  # noqa: BLE001 - a registry without info: no groups
             plan.groups[name] = ""
-        if not load_data:
-            continue
-        try:
-            plan.datasets[name] = reg.load_dataset(
-                name, data_dir=data_dir, seed=suite.data_seed
-            )
-        except FileNotFoundError as exc:  # DatasetNotFoundError says what to fetch
-            plan.problems.append(
-                UnmetRequirementsError(f"dataset {name!r} is not available: {exc}")
-            )
-        except Exception as exc:  # noqa: BLE001 - reported, suite stops
-            plan.problems.append(
-                UnmetRequirementsError(
-                    f"dataset {name!r} failed to load: {type(exc).__name__}: {exc}"
-                )
+        if load_data:
+            _load_into(
+                plan,
+                name,
+                lambda n=name: reg.load_dataset(
+                    n, data_dir=data_dir, seed=suite.data_seed
+                ),
             )
     if not load_data:
         return plan
@@ -743,18 +736,11 @@ def check_suite(
     return plan
 
 
-def _load_custom(plan: SuitePlan, name: str, data_dir: str | None, load: bool) -> None:
-    """A suite-defined dataset into ``plan`` (problems collected, not raised)."""
-    from rgp_zoo.data.mocap.trials import load_amc_dataset
-
-    plan.groups[name] = "mocap"
-    if not load:
-        return
+def _load_into(plan: SuitePlan, name: str, load: Callable[[], Any]) -> None:
+    """``load()`` into ``plan.datasets[name]``; problems collected, not raised."""
     try:
-        plan.datasets[name] = load_amc_dataset(
-            plan.suite.custom_datasets[name], data_dir
-        )
-    except FileNotFoundError as exc:
+        plan.datasets[name] = load()
+    except FileNotFoundError as exc:  # DatasetNotFoundError says what to fetch
         plan.problems.append(
             UnmetRequirementsError(f"dataset {name!r} is not available: {exc}")
         )
@@ -764,6 +750,16 @@ def _load_custom(plan: SuitePlan, name: str, data_dir: str | None, load: bool) -
                 f"dataset {name!r} failed to load: {type(exc).__name__}: {exc}"
             )
         )
+
+
+def _load_custom(plan: SuitePlan, name: str, data_dir: str | None, load: bool) -> None:
+    """A suite-defined dataset into ``plan`` (problems collected, not raised)."""
+    from rgp_zoo.data.mocap.trials import load_amc_dataset
+
+    plan.groups[name] = "mocap"
+    if load:
+        spec = plan.suite.custom_datasets[name]
+        _load_into(plan, name, lambda: load_amc_dataset(spec, data_dir))
 
 
 def _lag_overrides(suite: Suite, architecture: Any, dataset: Any) -> dict[str, int]:

@@ -333,6 +333,40 @@ def _add_bias(x: np.ndarray, include_bias: bool) -> np.ndarray:
     return np.concatenate([x, np.ones((x.shape[0], 1), dtype=x.dtype)], axis=1)
 
 
+def linear_rollout_inputs(
+    name: str,
+    sequence: Sequence,
+    *,
+    lag_y: int,
+    lag_u: int,
+    d_y: int,
+    d_u: int,
+    seed_length: int,
+    horizon: int | None,
+    num_paths: int,
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """The checked seed window and the inputs of a linear free simulation.
+
+    Returns:
+        ``H``, the control windows ``(H, L_u·D_u)`` (width 0 without controls)
+        and the output history ``(L_y, D_y)``, most recent first.
+
+    Raises:
+        IncompatibleDataError, WindowError: another ``D_y``, missing controls, or
+            a seed window shorter than the lags.
+    """
+    _check_output_dim(name, sequence, d_y)
+    u = _control_or_error(name, sequence, d_u)
+    h = check_seed_window(
+        sequence, seed_length, horizon,
+        min_seed=max(first_target_index(lag_y, lag_u), 1), num_paths=num_paths,
+        uses_control=lag_u > 0,
+    )
+    t_index = np.arange(seed_length, seed_length + h)
+    u_windows = lag_stack(u, lag_u, 0, t_index) if lag_u > 0 else np.zeros((h, 0))
+    return h, u_windows, sequence.y[seed_length - lag_y : seed_length][::-1]
+
+
 @functools.partial(jax.jit, static_argnames=("include_bias",))
 def _linear_rollout(
     w: jax.Array,
@@ -622,18 +656,10 @@ class LinearAR(Architecture):
         cfg: LinearARConfig = fitted.config
         lag_y, lag_u = self.resolved_lags(fitted)
         d_y, d_u = int(fitted.extras["d_y"]), int(fitted.extras["d_u"])
-        _check_output_dim(self.name, sequence, d_y)
-        u = _control_or_error(self.name, sequence, d_u)
-        h = check_seed_window(
-            sequence, seed_length, horizon,
-            min_seed=max(first_target_index(lag_y, lag_u), 1), num_paths=num_paths,
-            uses_control=lag_u > 0,
+        h, u_windows, y_init = linear_rollout_inputs(
+            self.name, sequence, lag_y=lag_y, lag_u=lag_u, d_y=d_y, d_u=d_u,
+            seed_length=seed_length, horizon=horizon, num_paths=num_paths,
         )
-        t_index = np.arange(seed_length, seed_length + h)
-        u_windows = (
-            lag_stack(u, lag_u, 0, t_index) if lag_u > 0 else np.zeros((h, 0))
-        )
-        y_init = sequence.y[seed_length - lag_y : seed_length][::-1]
 
         mu = jnp.asarray(fitted.extras["w_mean"])
         chol = jnp.asarray(fitted.extras["precision_chol"])

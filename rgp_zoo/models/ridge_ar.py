@@ -93,7 +93,6 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_windows
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
     Architecture,
     ConfigError,
@@ -102,12 +101,11 @@ from rgp_zoo.models.base import (
 )
 from rgp_zoo.models.baselines import (
     _check_int,
-    _check_output_dim,
     _check_positive,
-    _control_or_error,
     _linear_rollout,
     _n_obs,
     _with_seed,
+    linear_rollout_inputs,
 )
 
 __all__ = ["MIN_LOO_SEQUENCES", "RidgeAR", "RidgeARConfig", "ridge_path"]
@@ -724,18 +722,10 @@ class RidgeAR(Architecture):
         ex = fitted.extras
         lag_y, lag_u = int(ex["lag_y"]), int(ex["lag_u"])
         d_y, d_u = int(ex["d_y"]), int(ex["d_u"])
-        _check_output_dim(self.name, sequence, d_y)
-        u = _control_or_error(self.name, sequence, d_u)
-        h = check_seed_window(
-            sequence, seed_length, horizon,
-            min_seed=max(first_target_index(lag_y, lag_u), 1), num_paths=num_paths,
-            uses_control=lag_u > 0,
+        h, u_windows, y_init = linear_rollout_inputs(
+            self.name, sequence, lag_y=lag_y, lag_u=lag_u, d_y=d_y, d_u=d_u,
+            seed_length=seed_length, horizon=horizon, num_paths=num_paths,
         )
-        t_index = np.arange(seed_length, seed_length + h)
-        u_windows = (
-            lag_stack(u, lag_u, 0, t_index) if lag_u > 0 else np.zeros((h, 0))
-        )
-        y_init = sequence.y[seed_length - lag_y : seed_length][::-1]
 
         mu = jnp.asarray(ex["w_mean"])
         dtype = mu.dtype
