@@ -352,8 +352,9 @@ def linear_rollout_inputs(
         and the output history ``(L_y, D_y)``, most recent first.
 
     Raises:
-        IncompatibleDataError, WindowError: another ``D_y``, missing controls, or
-            a seed window shorter than the lags.
+        ~rgp_zoo.models.base.IncompatibleDataError: another ``D_y`` or missing
+            controls (and ``WindowError`` for a seed window shorter than the
+            lags).
     """
     _check_output_dim(name, sequence, d_y)
     u = _control_or_error(name, sequence, d_u)
