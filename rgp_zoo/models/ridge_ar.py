@@ -380,7 +380,8 @@ def _cv_folds(train: SequenceBatch, config: RidgeARConfig) -> tuple[list[_Fold],
         The folds and whether it is the validation split.
 
     Raises:
-        ~rgp_zoo.models.base.IncompatibleDataError: a sequence too short to seed and score.
+        ~rgp_zoo.models.base.IncompatibleDataError: a sequence too short to seed
+            and score.
     """
     seed = config.cv_seed_length
 
@@ -600,8 +601,8 @@ class RidgeAR(Architecture):
         (G, D)``, ``cv_score_per_output (G,)`` and ``cv_per_output_chosen ()``.
 
         Raises:
-            ~rgp_zoo.models.base.IncompatibleDataError: controls asked for but absent, or sequences too
-                short for the CV's seed window.
+            ~rgp_zoo.models.base.IncompatibleDataError: controls asked for but
+                absent, or sequences too short for the CV's seed window.
             FloatingPointError: every candidate's simulation diverged.
         """
         start = time.perf_counter()
