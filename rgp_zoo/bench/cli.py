@@ -71,13 +71,26 @@ def _positive_seconds(text: str) -> float:
     return value
 
 
+class _Defaults(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default when it has one and its help does not say it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        said = "default" in (action.help or "").lower()
+        if said or action.default in (None, False, []):
+            return action.help
+        if action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m rgp_zoo.bench",
         description="Benchmark harness of rgp_zoo: suites → runs → results → tables.",
     )
     sub = p.add_subparsers(dest="command")
-    r = sub.add_parser("run", help="run (or resume) a suite")
+    defaults = _Defaults
+    r = sub.add_parser("run", help="run (or resume) a suite", formatter_class=defaults)
     r.add_argument("--suite", default="quick", help="suite name or path to a .toml")
     r.add_argument(
         "--out", default=None, help="results folder (default bench-results/<suite>)"
@@ -163,15 +176,21 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--registries", default=None, help=argparse.SUPPRESS)
 
-    rep = sub.add_parser("report", help="write docs tables/plots from results")
+    rep = sub.add_parser(
+        "report", help="write docs tables/plots from results", formatter_class=defaults
+    )
     rep.add_argument("dirs", nargs="+", type=Path, help="results folders")
-    rep.add_argument("--docs", default="docs/results", type=Path)
+    rep.add_argument(
+        "--docs", default="docs/results", type=Path, help="folder of the pages"
+    )
     rep.add_argument(
         "--check",
         action="store_true",
         help="fail if committed pages differ from the results",
     )
-    rep.add_argument("--no-plots", action="store_true")
+    rep.add_argument(
+        "--no-plots", action="store_true", help="write the pages, not the PNG plots"
+    )
 
     ls = sub.add_parser("list", help="list suites, presets, datasets, metrics")
     ls.add_argument(
@@ -256,6 +275,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     if summary.stopped_early:
         print("stopped after the first failure (use --keep-going to run the rest)")
+    print(
+        f"next: python -m rgp_zoo.bench report {out} --docs DOCS_FOLDER "
+        "(tables and plots as Markdown pages)"
+    )
     if fails and not args.keep_going:
         return 1
     return 0

@@ -113,3 +113,19 @@ def test_a_task_that_timed_out_is_rerun_when_the_limit_grows(tmp_path, doubles) 
     assert not s.ran  # a shorter one would fail again
     s = _run(suite, pdir, out, doubles, timeout_override=30)
     assert [r["status"] for r in s.ran] == ["ok"]
+
+
+def test_help_shows_defaults_and_a_run_names_the_report_step(tmp_path) -> None:  # noqa: ANN001
+    from bench_helpers import run_cli, write_suite
+
+    res = run_cli("run", "--help")
+    assert "(default: quick)" in res.stdout and "(default: 1)" in res.stdout
+    assert "(default: None)" not in res.stdout
+    assert "(default: docs/results)" in run_cli("report", "--help").stdout
+    suite = write_suite(
+        tmp_path, presets=("zero_velocity",), datasets=("sine",), seeds=1
+    )
+    out = tmp_path / "o"
+    res = run_cli("run", "--suite", str(suite), "--out", str(out), "--no-progress")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert f"next: python -m rgp_zoo.bench report {out}" in res.stdout
