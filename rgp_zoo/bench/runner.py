@@ -587,6 +587,10 @@ def run_suite(
             summary.stopped_early = stop["flag"] and len(summary.ran) < len(pending)
             attrs = dict(provenance or collect())
             attrs["command"] = run_command
+            # the commit the run's code came from, taken before it wrote anything:
+            # at this point the run's own outputs (tracked results files) make the
+            # tree look modified
+            attrs["commit"] = commit
             attrs.update(
                 suite=suite.name,
                 suite_hash=suite.hash,

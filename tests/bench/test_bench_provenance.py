@@ -222,3 +222,24 @@ def test_old_results_keep_their_provenance_line() -> None:
         "`0123456789ab` (1 task); `python -m rgp_zoo.bench run` at commit "
         "`abcdefabcdef` (1 task)_"
     )
+
+
+def test_results_name_the_commit_the_run_started_from(
+    tiny, tmp_path, doubles, monkeypatch
+) -> None:  # noqa: ANN001
+    """A run's own outputs (tracked results files) must not make it look dirty."""
+    from rgp_zoo.bench import provenance as prov
+    from rgp_zoo.bench.store import read_results
+
+    calls = []
+
+    def commit_then_dirty(root=None):  # noqa: ANN001, ANN202
+        calls.append(root)
+        return "abc123" if len(calls) == 1 else "abc123+dirty"
+
+    monkeypatch.setattr(prov, "git_commit", commit_then_dirty)
+    suite, pdir = tiny
+    out = tmp_path / "out"
+    _run(suite, pdir, out, doubles, command="python -m rgp_zoo.bench run X")
+    assert len(calls) >= 2  # once at the start, again for the file's attributes
+    assert read_results(out).attrs["commit"] == "abc123"
