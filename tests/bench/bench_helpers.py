@@ -105,3 +105,19 @@ def run_cli(
         env=e,
         check=check,
     )
+
+
+def run_args(suite: Path, pdir: Path, out: Path) -> list[str]:
+    """CLI arguments of a ``run`` on the test doubles, without progress bars."""
+    return [
+        "run",
+        "--suite",
+        str(suite),
+        "--out",
+        str(out),
+        "--presets-dir",
+        str(pdir),
+        "--registries",
+        "rgp_zoo.bench.testing",
+        "--no-progress",
+    ]

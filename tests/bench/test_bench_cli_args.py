@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from bench_helpers import run_cli, write_preset, write_suite
+from bench_helpers import run_args, run_cli, write_preset, write_suite
 
 from rgp_zoo.bench.cli import main
 from rgp_zoo.bench.report import report
@@ -20,21 +20,6 @@ def _run(suite: Path, pdir: Path, out: Path, regs, **kw):  # noqa: ANN001, ANN20
     return run_suite(
         plan, out, registries=regs, progress=False, echo=lambda s: None, **kw
     )
-
-
-def _run_args(suite: Path, pdir: Path, out: Path) -> list[str]:
-    return [
-        "run",
-        "--suite",
-        str(suite),
-        "--out",
-        str(out),
-        "--presets-dir",
-        str(pdir),
-        "--registries",
-        "rgp_zoo.bench.testing",
-        "--no-progress",
-    ]
 
 
 @pytest.mark.parametrize(
@@ -54,7 +39,7 @@ def test_bad_numbers_are_usage_errors(tiny, tmp_path, capsys, option, value) -> 
     suite, pdir = tiny
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exc:
-        main([*_run_args(suite, pdir, out), option, value])
+        main([*run_args(suite, pdir, out), option, value])
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("usage:") and f"argument {option}: expected" in err
@@ -65,11 +50,11 @@ def test_an_out_that_is_a_file_or_under_one_is_an_error(tiny, tmp_path) -> None:
     suite, pdir = tiny
     a_file = tmp_path / "results.txt"
     a_file.write_text("not a folder\n")
-    res = run_cli(*_run_args(suite, pdir, a_file))
+    res = run_cli(*run_args(suite, pdir, a_file))
     assert res.returncode == 2, res.stderr
     assert f"error: {a_file}: exists and is not a folder" in res.stderr
     assert "Traceback" not in res.stderr
-    res = run_cli(*_run_args(suite, pdir, a_file / "sub"))
+    res = run_cli(*run_args(suite, pdir, a_file / "sub"))
     assert res.returncode == 2, res.stderr
     assert f"{a_file} is a file, not a folder" in res.stderr
     assert "Traceback" not in res.stderr

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bench_helpers import REPO, run_cli, write_preset, write_suite
+from bench_helpers import REPO, run_args, run_cli, write_preset, write_suite
 
 from rgp_zoo.bench.errors import ResultsFormatError, SpecError
 from rgp_zoo.bench.runner import run_suite
@@ -188,18 +188,7 @@ def test_sigkill_mid_sweep_loses_and_recomputes_nothing(tmp_path) -> None:  # no
         tmp_path, presets=("d1",), datasets=("sine", "noisy_sine"), seeds=6
     )
     out = tmp_path / "out"
-    args = [
-        "run",
-        "--suite",
-        str(suite),
-        "--out",
-        str(out),
-        "--presets-dir",
-        str(pdir),
-        "--registries",
-        "rgp_zoo.bench.testing",
-        "--no-progress",
-    ]
+    args = run_args(suite, pdir, out)
     env = {**os.environ, "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "rgp_zoo.bench", *args],

@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from linear_systems import linear_control
 from scipy import stats
 
 from rgp_zoo.data.errors import WindowError
@@ -45,18 +46,6 @@ def _ar2(seed, t, phi=(1.5, -0.7), noise=0.1):
     return Sequence(y[:, None], name=f"ar2_{seed}")
 
 
-_A = np.array([[0.7, 0.2], [-0.1, 0.8]])
-_B = np.array([[0.5], [0.3]])
-
-
-def _linear_control(seed, t, noise=0.1):
-    """y_t = A y_{t-1} + B u_t + noise·ε — exactly LinearAR(lag_y=1, lag_u=1)."""
-    rng = np.random.default_rng(seed)
-    u = rng.standard_normal((t, 1))
-    y = np.zeros((t, 2))
-    for i in range(1, t):
-        y[i] = _A @ y[i - 1] + _B @ u[i] + noise * rng.standard_normal(2)
-    return Sequence(y, u, name=f"lin_{seed}")
 
 
 # ------------------------------------------------------------ zero-velocity
@@ -122,7 +111,7 @@ def test_linear_ar_recovers_ar2_and_matches_least_squares():
 
 
 def test_linear_ar_fixed_noise_predictive_and_evidence():
-    batch = SequenceBatch([_linear_control(1, 30)])
+    batch = SequenceBatch([linear_control(1, 30)])
     arch = LinearAR()
     cfg = LinearARConfig(lag_y=2, lag_u=2, alpha=0.5, noise="fixed", noise_std=0.2)
     fitted = arch.fit(batch, cfg)
@@ -144,7 +133,7 @@ def test_linear_ar_fixed_noise_predictive_and_evidence():
 
 
 def test_linear_ar_nig_log_evidence_is_multivariate_t():
-    batch = SequenceBatch([_linear_control(2, 30)])
+    batch = SequenceBatch([linear_control(2, 30)])
     cfg = LinearARConfig(lag_y=1, alpha=2.0, a0=3.0, b0=0.5)
     fitted = LinearAR().fit(batch, cfg)
     x, y = narx_dataset(batch, 1, 1)  # lag_u resolved to 1: data has controls
@@ -158,7 +147,7 @@ def test_linear_ar_nig_log_evidence_is_multivariate_t():
 
 def test_linear_ar_sampler_matches_closed_form_one_step():
     # first simulated step of each path ~ Student-t one-step predictive
-    seq = _linear_control(3, 80)
+    seq = linear_control(3, 80)
     batch = SequenceBatch([seq])
     arch = LinearAR()
     fitted = arch.fit(batch, LinearARConfig(lag_y=1, lag_u=1, a0=2.0, b0=0.02))
@@ -178,12 +167,12 @@ def test_linear_ar_sampler_matches_closed_form_one_step():
 
 
 def test_linear_ar_coverage_on_noisy_linear_system():
-    train = SequenceBatch([_linear_control(10 + i, 300) for i in range(3)])
+    train = SequenceBatch([linear_control(10 + i, 300) for i in range(3)])
     arch = LinearAR()
     fitted = arch.fit(train, LinearARConfig(lag_y=1, lag_u=1))
     cover = []
     for i in range(30):
-        seq = _linear_control(100 + i, 60)
+        seq = linear_control(100 + i, 60)
         pred = arch.predict(fitted, seq, seed_length=20, num_paths=200, seed=i)
         cover.append(score_prediction(pred, seq.y).coverage)
     c90 = np.mean([c[0.9] for c in cover])
@@ -197,10 +186,10 @@ def test_linear_ar_coverage_on_noisy_linear_system():
 
 
 def test_linear_ar_controls_drive_rollout_and_determinism():
-    train = SequenceBatch([_linear_control(20, 200)])
+    train = SequenceBatch([linear_control(20, 200)])
     arch = LinearAR()
     fitted = arch.fit(train, LinearARConfig(lag_y=2))
-    seq = _linear_control(21, 60)
+    seq = linear_control(21, 60)
     a = arch.predict(fitted, seq, seed_length=20, num_paths=10, seed=5)
     b = arch.predict(fitted, seq, seed_length=20, num_paths=10, seed=5)
     c = arch.predict(fitted, seq, seed_length=20, num_paths=10, seed=6)
@@ -261,8 +250,8 @@ def test_linear_ar_lag_u_without_controls():
 def _offset_batch(n_seq=3, t=60, offset=5.0):
     """The ARX system shifted by a constant: a penalised bias would be shrunk."""
     return SequenceBatch(
-        _linear_control(30 + i, t).with_arrays(
-            _linear_control(30 + i, t).y + offset, _linear_control(30 + i, t).u
+        linear_control(30 + i, t).with_arrays(
+            linear_control(30 + i, t).y + offset, linear_control(30 + i, t).u
         )
         for i in range(n_seq)
     )
@@ -350,7 +339,7 @@ def _mackay_alpha(x, y, *, flat_bias, noise_var=None, a0=1e-3, b0=1e-3):
 
 @pytest.mark.parametrize("flat_bias", [False, True])
 def test_linear_ar_evidence_alpha_maximises_the_evidence(flat_bias):
-    batch = SequenceBatch([_linear_control(40 + i, 40) for i in range(2)])
+    batch = SequenceBatch([linear_control(40 + i, 40) for i in range(2)])
     cfg = LinearARConfig(
         lag_y=4, lag_u=3, alpha="evidence", penalise_bias=not flat_bias
     )

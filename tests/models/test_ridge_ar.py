@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from linear_systems import linear_control
 
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
@@ -243,22 +244,10 @@ def test_first_step_matches_the_bayesian_ridge_predictive():
     assert abs(plain.var(ddof=1) - sigma2) < 4 * sigma2 * np.sqrt(2 / n_paths)
 
 
-_A = np.array([[0.7, 0.2], [-0.1, 0.8]])
-_B = np.array([[0.5], [0.3]])
-
-
-def _linear_control(seed, t, noise=0.1):
-    """y_t = A y_{t-1} + B u_t + noise·ε: an ARX(1, 1) system."""
-    rng = np.random.default_rng(seed)
-    u = rng.standard_normal((t, 1))
-    y = np.zeros((t, 2))
-    for i in range(1, t):
-        y[i] = _A @ y[i - 1] + _B @ u[i] + noise * rng.standard_normal(2)
-    return Sequence(y, u, name=f"lin_{seed}")
 
 
 def test_arx_with_control_grid_identifies_and_covers():
-    train = SequenceBatch([_linear_control(10 + i, 150) for i in range(3)])
+    train = SequenceBatch([linear_control(10 + i, 150) for i in range(3)])
     arch = RidgeAR()
     cfg = RidgeARConfig(lag_y_grid=(1, 2), lag_u_grid=(0, 1, 2), cv_seed_length=10)
     fitted = arch.fit(train, cfg)
@@ -269,7 +258,7 @@ def test_arx_with_control_grid_identifies_and_covers():
     assert best[0] > 2 * best.min()  # (L_y, L_u) = (1, 0) is far worse
     cover = []
     for i in range(20):
-        seq = _linear_control(100 + i, 50)
+        seq = linear_control(100 + i, 50)
         pred = arch.predict(fitted, seq, seed_length=10, num_paths=200, seed=i)
         cover.append(score_prediction(pred, seq.y).coverage[0.9])
     # well specified: 20 × 40 steps × 2 outputs, errors correlated in time (as in
@@ -281,7 +270,7 @@ def test_arx_with_control_grid_identifies_and_covers():
 
 def test_lag_u_default_and_errors():
     arch = RidgeAR()
-    train = SequenceBatch([_linear_control(i, 60) for i in range(3)])
+    train = SequenceBatch([linear_control(i, 60) for i in range(3)])
     fitted = arch.fit(train, RidgeARConfig(lag_y_grid=(2,), cv_seed_length=8))
     assert int(fitted.extras["lag_u"]) == 1  # as LinearAR: 1 when there are controls
     sine_train, _ = sine(0)
