@@ -35,7 +35,14 @@ harness does. For a preset with normalisation scheme ``s`` (``per_sequence``,
 5. **Foot skate (mocap with a skeleton).** The honest forecast's mean path, in
    original units, after the seed window, through forward kinematics:
    :func:`rgp_zoo.data.mocap.plausibility.foot_skate` in cm/s, with the recorded
-   frames' value beside it (``foot_skate_truth``).
+   frames' value beside it (``foot_skate_truth``), both with the ground at the
+   lowest foot point (kept as committed results have it). Beside them the
+   scores a frozen or averaged forecast cannot win
+   (:func:`rgp_zoo.bench.scoring.score_plausibility`): foot skate per sample path
+   (median over paths) and of the mean path, with the ground at a low
+   percentile of foot height, the recorded frames' under the same rule; joint
+   angular speed and hip swing ratios against the recorded frames, and the
+   ``motion_frozen`` flag. NaN for data without a skeleton.
 
 Every scalar score is the mean over test sequences (each scored on its own);
 per-step scores are averaged over the sequences that reach that step. Every metric
@@ -54,8 +61,11 @@ from typing import Any
 import numpy as np
 
 from rgp_zoo.bench.scoring import (
+    PLAUSIBILITY_SCORES,
+    is_frozen,
     moving_channels,
     score_paths,
+    score_plausibility,
     scoring_normalisers,
     sequence_seed,
     summarise,
@@ -377,8 +387,9 @@ def evaluate(
         num_paths: S.
         horizon: cap on simulated steps (``None``: to the end).
         levels: coverage levels.
-        skeleton: the dataset's skeleton (mocap): adds ``foot_skate`` and
-            ``foot_skate_truth``; ``None``: both NaN.
+        skeleton: the dataset's skeleton (mocap): adds ``foot_skate``,
+            ``foot_skate_truth`` and the plausibility scores
+            (:data:`~rgp_zoo.bench.scoring.PLAUSIBILITY_SCORES`); ``None``: NaN.
         restarts: fit this many starts (:func:`restart_seeds`) and keep the one
             with the best final training ELBO per observation; the rule, every
             start's ELBO and the chosen start are stored in ``metrics``
@@ -477,7 +488,9 @@ def score_fitted(
         num_paths: S.
         horizon: cap on simulated steps (``None``: to the end).
         levels: coverage levels.
-        skeleton: the dataset's skeleton (mocap foot skate) or ``None``.
+        skeleton: the dataset's skeleton (mocap foot skate and plausibility
+            scores, :func:`~rgp_zoo.bench.scoring.score_plausibility`) or
+            ``None`` (those scores NaN).
         k_step: also score ``k``-step-ahead forecasts: from every ``k``-th frame
             ``t ≥ L`` the model is seeded with the true frames ``t−L … t−1`` and
             simulates ``min(k, T − t)`` steps; the segments are pooled into
@@ -516,6 +529,7 @@ def score_fitted(
     oracle: list[bool] = []
     steps: dict[str, list[np.ndarray]] = {"mse": [], "crps": []}
     skate: dict[str, list[float]] = {"foot_skate": [], "foot_skate_truth": []}
+    plaus: dict[str, list[float]] = {k: [] for k in PLAUSIBILITY_SCORES}
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     samples_n: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     deterministic = False
@@ -637,14 +651,25 @@ def score_fitted(
             skate["foot_skate_truth"].append(
                 forecast_foot_skate(truth, skeleton, rate, L)
             )
+            pl = score_plausibility(
+                paths, truth, L, skeleton, rate, seq.y_names, moving=moving
+            )
         else:
             skate["foot_skate"].append(float("nan"))
             skate["foot_skate_truth"].append(float("nan"))
+            pl = dict.fromkeys(PLAUSIBILITY_SCORES, float("nan"))
+        for k in PLAUSIBILITY_SCORES:
+            plaus[k].append(pl[k])
 
     metrics: dict[str, Any] = {
         k: _mean(v) for k, v in seq_scores.items() if k != "coverage"
     }
     metrics.update({k: summarise(v) for k, v in skate.items()})
+    metrics.update({k: summarise(v) for k, v in plaus.items()})
+    # the task's flag from its mean ratios (the per-sequence flags are kept too)
+    metrics["motion_frozen"] = is_frozen(
+        metrics["joint_speed_ratio"], metrics["joint_speed_ratio_late"]
+    )
     metrics["coverage"] = (
         np.asarray(seq_scores["coverage"], float).mean(axis=0).tolist()
     )
@@ -671,6 +696,7 @@ def score_fitted(
     per_sequence["rmse_original"] = rmse_orig
     per_sequence.update({f"kstep_{k}": v for k, v in kstep.items()})
     per_sequence.update(skate)
+    per_sequence.update(plaus)
     groups: dict[str, dict[str, Any]] = {}
     for lab in dict.fromkeys(labels):
         idx = [j for j, x in enumerate(labels) if x == lab]

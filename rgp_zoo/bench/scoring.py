@@ -20,7 +20,34 @@ covered). The MSEs keep every channel, as the thesis did: a forecast that keeps 
 constant channel constant adds nothing to them. The number left out is reported
 (``channels_excluded``).
 
-Cost: ``O(S·T·D·log S)`` per sequence (the CRPS sort).
+**Plausibility** (mocap with a skeleton, :func:`score_plausibility`): scores that a
+frozen pose or an averaged path cannot win, every one on the simulated frames in
+original units, beside the recorded test frames' value on the same frames:
+
+* ``foot_skate_path_median`` — each sample path's foot skate (cm/s,
+  :func:`rgp_zoo.data.mocap.plausibility.foot_skate`, the ground at the
+  :data:`~rgp_zoo.data.mocap.plausibility.GROUND_PERCENTILE`-th percentile of
+  that path's foot heights), median over paths: the headline. Paths with no
+  contact step are left out of the median.
+* ``foot_skate_mean_path`` — the mean path's, same ground rule (the mean of many
+  paths averages the gait away: a second column, not the headline).
+* ``foot_skate_recorded`` — the recorded test frames', same rule and frame rate.
+* ``joint_speed_ratio`` — per path, the mean absolute frame-to-frame change of the
+  joint-angle channels that move in training (wrapped into ±180°) over the
+  recorded frames'; median over paths. 1: as lively as the recording; 0: frozen;
+  well above 1: jitter. ``joint_speed_ratio_late`` — the same over the second
+  half of the simulated frames (a forecast that decays to a still pose).
+* ``hip_swing_ratio`` — per path, the std of ``lfemur.rx``/``rfemur.rx`` over the
+  simulated frames over the recorded frames', median over paths.
+* ``motion_frozen`` — 1 when ``joint_speed_ratio`` or ``joint_speed_ratio_late``
+  is below :data:`FROZEN_SPEED_RATIO` (0.2) (:func:`is_frozen`), else 0: a
+  forecast so flagged is never the best of a plausibility column.
+
+The old ``foot_skate``/``foot_skate_truth`` (mean path and recorded frames, the
+ground at the lowest foot point) are kept unchanged for committed results.
+
+Cost: ``O(S·T·D·log S)`` per sequence (the CRPS sort); plausibility adds forward
+kinematics of ``S·H`` frames (about 50 µs a frame).
 """
 
 from __future__ import annotations
@@ -38,9 +65,13 @@ from rgp_zoo.metrics import score_forecast
 
 __all__ = [
     "CONVENTIONS",
+    "FROZEN_SPEED_RATIO",
+    "PLAUSIBILITY_SCORES",
     "SequenceScore",
+    "is_frozen",
     "moving_channels",
     "score_paths",
+    "score_plausibility",
     "scoring_normalisers",
     "sequence_seed",
 ]
@@ -52,6 +83,24 @@ CONVENTIONS: tuple[str, ...] = ("honest", "thesis")
 # is constant: CMU's unused channels are exactly constant (std 0), real motion
 # channels move by more than 1e-3 degrees
 _CONSTANT_RTOL = 1e-9
+
+#: a forecast whose joints move at under this fraction of the recorded frames'
+#: angular speed (over the whole forecast or its second half) is frozen. A
+#: zero-velocity forecast scores 0; a real training trial of subject 35 scored
+#: as the "forecast" of each test trial scores 1.05-1.13 (walking, 30 Hz) and
+#: 0.73-1.32 (running; either half), so 0.2 is far from both
+FROZEN_SPEED_RATIO = 0.2
+
+#: what :func:`score_plausibility` returns (the names in records and results.nc)
+PLAUSIBILITY_SCORES: tuple[str, ...] = (
+    "foot_skate_path_median",
+    "foot_skate_mean_path",
+    "foot_skate_recorded",
+    "joint_speed_ratio",
+    "joint_speed_ratio_late",
+    "hip_swing_ratio",
+    "motion_frozen",
+)
 
 
 def sequence_seed(task_seed: int, sequence_name: str) -> int:
@@ -210,3 +259,126 @@ def summarise(values: SequenceABC[Any]) -> float:
     arr = np.asarray(values, dtype=float)
     ok = np.isfinite(arr)
     return float(arr[ok].mean()) if ok.any() else float("nan")
+
+
+def is_frozen(speed_ratio: float, speed_ratio_late: float = float("nan")) -> float:
+    """1.0 when either joint speed ratio is below :data:`FROZEN_SPEED_RATIO`.
+
+    Returns:
+        ``1.0`` (frozen or decayed to a still pose), ``0.0``, or NaN when neither
+        ratio is finite (no mocap, or nothing to compare with).
+    """
+    r = np.asarray([speed_ratio, speed_ratio_late], dtype=float)
+    r = r[np.isfinite(r)]
+    if not r.size:
+        return float("nan")
+    return float(r.min() < FROZEN_SPEED_RATIO)
+
+
+def _median(values: np.ndarray) -> float:
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else float("nan")
+
+
+def _ratio(num: np.ndarray, den: float) -> np.ndarray:
+    num = np.asarray(num, dtype=float)
+    if not (np.isfinite(den) and den > 0):
+        return np.full(num.shape, np.nan)
+    return num / den
+
+
+def score_plausibility(
+    paths: np.ndarray,
+    truth: np.ndarray,
+    seed_length: int,
+    skeleton: Any,
+    frame_rate: float | None,
+    names: SequenceABC[str],
+    *,
+    moving: np.ndarray | None = None,
+    ground_percentile: float | None = None,
+) -> dict[str, float]:
+    """Plausibility scores of one mocap forecast (see the module docstring).
+
+    Args:
+        paths: ``(S, T, D)`` in original units (ASF lengths, degrees); the first
+            ``seed_length`` frames are the seed.
+        truth: ``(T, D)`` the recorded frames, original units.
+        seed_length: ``L``; every score uses frames ``L … T−1`` only.
+        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.asf.Skeleton`; the
+            columns are in its default (depth-first) channel order.
+        frame_rate: Hz; ``None``: the foot skates are NaN (speeds need it).
+        names: ``(D,)`` channel names (``"lfemur.rx"`` …).
+        moving: ``(D,)`` bool, channels that move in training
+            (:func:`moving_channels`); ``None``: all.
+        ground_percentile: the foot-skate ground percentile (``None``:
+            :data:`~rgp_zoo.data.mocap.plausibility.GROUND_PERCENTILE`).
+
+    Returns:
+        ``{name: value}`` for every name in :data:`PLAUSIBILITY_SCORES`: cm/s for
+        the foot skates, dimensionless ratios, ``motion_frozen`` 0/1. NaN where a
+        score cannot be formed (fewer than 2 simulated frames, non-finite
+        recorded frames, a recording that does not move).
+    """
+    from rgp_zoo.data.mocap.plausibility import (
+        GROUND_PERCENTILE,
+        angle_channels,
+        angular_speed,
+        foot_skate,
+        hip_swing,
+    )
+
+    q = GROUND_PERCENTILE if ground_percentile is None else float(ground_percentile)
+    p = np.asarray(paths, dtype=np.float64)[:, seed_length:]
+    y = np.asarray(truth, dtype=np.float64)[seed_length:]
+    S, H, D = p.shape
+    names = list(names)
+    ok = np.isfinite(p).all(axis=(1, 2))  # a diverged path scores NaN, not partly
+    nan = float("nan")
+    out = dict.fromkeys(PLAUSIBILITY_SCORES, nan)
+    if H < 2 or not np.isfinite(y).all():
+        return out
+
+    def skate(v: np.ndarray) -> np.ndarray:
+        """Foot skate per motion of ``v (K, H, D)``: ``(K,)``."""
+        res = np.full(v.shape[0], nan)
+        if not frame_rate or v.shape[0] == 0:
+            return res
+        with np.errstate(all="ignore"):
+            pos = skeleton.forward_kinematics(v.reshape(-1, D))
+        pos = pos.reshape(v.shape[0], H, *pos.shape[1:])
+        for k in range(v.shape[0]):
+            res[k] = foot_skate(
+                pos[k], skeleton, float(frame_rate), ground_percentile=q
+            )
+        return res
+
+    per_path = np.full(S, nan)
+    per_path[ok] = skate(p[ok])
+    out["foot_skate_path_median"] = _median(per_path)
+    with np.errstate(all="ignore"):
+        mean_path = p.mean(axis=0)
+    if np.isfinite(mean_path).all():
+        out["foot_skate_mean_path"] = float(skate(mean_path[None])[0])
+    out["foot_skate_recorded"] = float(skate(y[None])[0])
+
+    chans = angle_channels(names)
+    if moving is not None:
+        chans &= np.asarray(moving, dtype=bool)
+    pf = np.where(ok[:, None, None], p, 0.0)  # NaN-free for the arithmetic
+
+    def speed_ratio(first: int) -> float:
+        if H - first < 2 or not chans.any():
+            return nan
+        r = _ratio(angular_speed(pf[:, first:], chans), angular_speed(y[first:], chans))
+        return _median(np.where(ok, r, nan))
+
+    out["joint_speed_ratio"] = speed_ratio(0)
+    out["joint_speed_ratio_late"] = speed_ratio(H // 2)
+    swing = _ratio(hip_swing(pf, names), hip_swing(y, names))
+    out["hip_swing_ratio"] = _median(np.where(ok, swing, nan))
+    out["motion_frozen"] = is_frozen(
+        out["joint_speed_ratio"], out["joint_speed_ratio_late"]
+    )
+    return out

@@ -50,7 +50,12 @@ ELBO steps) and ``sequence`` (test sequences, per dataset, NaN-padded). Variable
 ``coverage(level)``, ``calibration_error``, ``mse_per_step(horizon)``,
 ``crps_per_step(horizon)``, ``elbo_trace(step)``, ``mse_seq(sequence)``,
 ``mse_thesis_seq(sequence)``, ``foot_skate``/``foot_skate_truth`` (cm/s, mocap
-with a skeleton; NaN otherwise) and ``foot_skate_seq(sequence)``,
+with a skeleton; NaN otherwise) and ``foot_skate_seq(sequence)``, the
+plausibility scores of :data:`~rgp_zoo.bench.scoring.PLAUSIBILITY_SCORES`
+(``foot_skate_path_median``, ``foot_skate_mean_path``, ``foot_skate_recorded`` in
+cm/s, ``joint_speed_ratio``, ``joint_speed_ratio_late``, ``hip_swing_ratio``,
+``motion_frozen``; NaN for data without a skeleton and in records of harnesses
+that did not compute them) each with its ``<name>_seq(sequence)``,
 ``sequence_label(dataset, sequence)`` (the test sequences' classes, ``""`` when
 unlabelled), ``fit_seconds``, ``predict_seconds``,
 ``compile_seconds``, ``status`` (``ok``/``failed``/``diverged``/``skipped``/
@@ -82,6 +87,8 @@ from rgp_zoo.bench.errors import (
     ResultsFormatError,
     ResultsLockedError,
 )
+from rgp_zoo.bench.scoring import FROZEN_SPEED_RATIO, PLAUSIBILITY_SCORES
+from rgp_zoo.data.mocap.plausibility import GROUND_PERCENTILE
 from rgp_zoo.io import atomic_write_bytes, atomic_write_with
 
 __all__ = [
@@ -707,6 +714,7 @@ def assemble(
         "foot_skate",
         "foot_skate_truth",
         *PROTOCOL_SCALARS,
+        *PLAUSIBILITY_SCORES,
     )
     timing = ("fit_seconds", "predict_seconds", "compile_seconds", "wall_seconds")
     arr = {k: np.full(shape, np.nan) for k in scalar_names + timing}
@@ -717,7 +725,13 @@ def assemble(
     trace = np.full(shape + (T,), np.nan)
     seq_mse = {
         k: np.full(shape + (Q,), np.nan)
-        for k in ("mse", "mse_thesis", "foot_skate", *PROTOCOL_SEQUENCE_VARS)
+        for k in (
+            "mse",
+            "mse_thesis",
+            "foot_skate",
+            *PROTOCOL_SEQUENCE_VARS,
+            *PLAUSIBILITY_SCORES,
+        )
     }
     status = np.full(shape, "missing", dtype=object)
     error = np.full(shape, "", dtype=object)
@@ -782,7 +796,7 @@ def assemble(
     data_vars["mse_seq"] = (dims + ("sequence",), seq_mse["mse"])
     data_vars["mse_thesis_seq"] = (dims + ("sequence",), seq_mse["mse_thesis"])
     data_vars["foot_skate_seq"] = (dims + ("sequence",), seq_mse["foot_skate"])
-    for k in PROTOCOL_SEQUENCE_VARS:
+    for k in (*PROTOCOL_SEQUENCE_VARS, *PLAUSIBILITY_SCORES):
         data_vars[f"{k}_seq"] = (dims + ("sequence",), seq_mse[k])
     data_vars["coverage_seq"] = (dims + ("sequence", "level"), seq_cov)
     for k, a in level_vars.items():
@@ -881,7 +895,68 @@ def assemble(
             f"foot skate of {what} after the seed window, cm/s (mocap)"
         )
         ds[k].attrs["units"] = "cm/s"
+    _plausibility_attrs(ds)
     return ds
+
+
+# what each plausibility score means, its units and orientation ("nominal" with
+# attr nominal: closest to it is best; no orientation: a reference, not ranked)
+_GROUND = f"ground at the {GROUND_PERCENTILE:g}th percentile of"
+_PLAUSIBILITY_ATTRS: dict[str, tuple[str, str, str | None]] = {
+    "foot_skate_path_median": (
+        "foot skate per sample path after the seed window, median over paths; "
+        f"{_GROUND} the path's foot heights (mocap)",
+        "cm/s",
+        "lower",
+    ),
+    "foot_skate_mean_path": (
+        f"foot skate of the mean path after the seed window; {_GROUND} its foot "
+        "heights (mocap)",
+        "cm/s",
+        "lower",
+    ),
+    "foot_skate_recorded": (
+        "foot skate of the recorded test frames after the seed window; "
+        f"{_GROUND} their foot heights (mocap)",
+        "cm/s",
+        None,
+    ),
+    "joint_speed_ratio": (
+        "mean absolute frame-to-frame joint-angle change of each path over the "
+        "recorded frames', moving angle channels, median over paths (mocap)",
+        "1",
+        "nominal",
+    ),
+    "joint_speed_ratio_late": (
+        "joint_speed_ratio over the second half of the simulated frames (mocap)",
+        "1",
+        "nominal",
+    ),
+    "hip_swing_ratio": (
+        "std of lfemur.rx/rfemur.rx of each path over the recorded frames', "
+        "median over paths (mocap)",
+        "1",
+        "nominal",
+    ),
+    "motion_frozen": (
+        f"1: joint_speed_ratio or joint_speed_ratio_late below {FROZEN_SPEED_RATIO:g} "
+        "(a frozen or decayed forecast, never best in a plausibility column); "
+        "0: moving (mocap)",
+        "1",
+        None,
+    ),
+}
+
+
+def _plausibility_attrs(ds) -> None:  # noqa: ANN001 - xarray.Dataset
+    for k, (what, units, orient) in _PLAUSIBILITY_ATTRS.items():
+        for name in (k, f"{k}_seq"):
+            ds[name].attrs["long_name"] = what
+            ds[name].attrs["units"] = units
+        if orient is not None:
+            ds[k].attrs["orientation"] = orient
+        if orient == "nominal":
+            ds[k].attrs["nominal"] = 1.0
 
 
 def _contributors(
