@@ -11,7 +11,7 @@ Commands::
         [--float32] [--compile-profile xla|balanced|fast-compile] [--no-progress]
         [--allow-dirty]
     python -m rgp_zoo.bench report DIR... [--docs docs/results] [--check] [--no-plots]
-    python -m rgp_zoo.bench list [suites|presets|datasets|metrics]
+    python -m rgp_zoo.bench list [suites|presets|datasets|metrics] [--data-dir DIR]
 
 Exit codes: 0 success; 1 a task failed or diverged (``run`` without
 ``--keep-going``) or ``report --check`` found drift; 2 bad input (a usage
@@ -27,6 +27,12 @@ unless ``--allow-dirty`` (:func:`rgp_zoo.bench.provenance.check_clean_output`).
 it equals what ``report`` writes with or without its plots, and image files
 are not looked for.
 
+``list`` loads each dataset the suites name (once) to say whether a suite is
+``ready`` or what it ``needs`` (missing files, unregistered architectures).
+``run --only`` checks only the data the selected tasks need: another dataset of
+the suite that does not load is left out of this run's ``results.nc`` (a note
+says so), not refused.
+
 Float64 is switched on here, at program entry (``--float32`` keeps JAX's default),
 and so is the XLA compile profile (:func:`rgp_zoo.runtime.set_compile_profile`).
 """
@@ -35,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import time
 import warnings
@@ -192,14 +199,31 @@ def _parser() -> argparse.ArgumentParser:
         "--no-plots", action="store_true", help="write the pages, not the PNG plots"
     )
 
-    ls = sub.add_parser("list", help="list suites, presets, datasets, metrics")
+    ls = sub.add_parser(
+        "list",
+        help="list suites (and whether their data is there), presets, datasets, "
+        "metrics",
+        formatter_class=defaults,
+    )
     ls.add_argument(
         "what",
         nargs="?",
         default="all",
         choices=("all", "suites", "presets", "datasets", "metrics"),
     )
-    ls.add_argument("--presets-dir", action="append", default=[], type=Path)
+    ls.add_argument(
+        "--presets-dir",
+        action="append",
+        default=[],
+        type=Path,
+        help="extra preset folder searched first (repeatable)",
+    )
+    ls.add_argument(
+        "--data-dir",
+        default=None,
+        help="dataset folder whose files the suites' check reads (default: "
+        "$RGP_ZOO_DATA, else ~/.cache/rgp_zoo)",
+    )
     ls.add_argument("--registries", default=None, help=argparse.SUPPRESS)
     return p
 
@@ -233,9 +257,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     check_clean_output(out, allow_dirty=args.allow_dirty)
     suite.restrict(args.only)  # a pattern that matches nothing
     plan = check_suite(
-        suite, regs, preset_dirs=args.presets_dir, data_dir=args.data_dir
+        suite,
+        regs,
+        preset_dirs=args.presets_dir,
+        data_dir=args.data_dir,
+        only=args.only,
     )
     plan.raise_for_problems()
+    if plan.unavailable:
+        print(
+            f"note: dataset(s) {', '.join(plan.unavailable)} did not load from "
+            f"{_data_folder(args.data_dir)}; --only {args.only!r} does not need "
+            f"them, and their tasks are left out of {out / 'results.nc'} this time",
+            file=sys.stderr,
+        )
     kind = args.executor or (
         "dask" if args.scheduler else "local" if args.jobs <= 1 else "process"
     )
@@ -318,18 +353,32 @@ def _cmd_list(args: argparse.Namespace) -> int:
     regs = _registries(args.registries)
     what = args.what
     if what in ("all", "suites"):
-        print("Suites:")
+        print(f"Suites (data folder: {_data_folder(args.data_dir)}):")
+        cache: dict = {}  # each dataset loaded once over all suites
         for name in list_suites():
             try:
                 suite = load_suite(name)
                 plan = check_suite(
-                    suite, regs, preset_dirs=args.presets_dir, load_data=False
+                    suite,
+                    regs,
+                    preset_dirs=args.presets_dir,
+                    data_dir=args.data_dir,
+                    dataset_cache=cache,
                 )
                 n = sum(suite.seeds_for(p) for p, _ in suite.pairs())
                 print(f"  {name:<10} {n:>4} tasks  {suite.description}")
                 if not plan.problems:
                     print(f"  {'':<10}        ready")
+                data, other = [], []
                 for prob in plan.problems:
+                    m = _DATA_PROBLEM.match(str(prob))
+                    (data if m else other).append(m.group(1) if m else prob)
+                if data:
+                    print(
+                        f"  {'':<10}        needs data: {', '.join(data)} (did "
+                        f"not load; `run --suite {name}` says why)"
+                    )
+                for prob in other:
                     print(f"  {'':<10}        needs: {str(prob).splitlines()[0]}")
             except Exception as exc:  # noqa: BLE001 - list shows broken suites too
                 print(f"  {name:<10} INVALID: {exc}")
@@ -368,6 +417,28 @@ def _cmd_list(args: argparse.Namespace) -> int:
         for lv in DEFAULT_LEVELS:
             print(f"  coverage_{round(lv * 100):<9} nominal closest to {lv}")
     return 0
+
+
+#: how :func:`rgp_zoo.bench.spec.check_suite` words a dataset that did not load
+_DATA_PROBLEM = re.compile(r"^dataset '([^']+)' (?:is not available|failed to load)")
+
+
+def _data_folder(data_dir: str | None) -> str:
+    """Where dataset files are read from, and which setting chose it."""
+    import os
+
+    from rgp_zoo.data.registry import DATA_ENV, resolve_data_dir
+
+    root = resolve_data_dir(data_dir)
+    how = (
+        "--data-dir"
+        if data_dir is not None
+        else f"${DATA_ENV}"
+        if os.environ.get(DATA_ENV)
+        else "default"
+    )
+    missing = "" if root.is_dir() else ", absent"
+    return f"{root} ({how}{missing})"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -590,6 +590,9 @@ class SuitePlan:
         overrides: (preset, dataset) → the ``[config]`` fields the suite replaced.
         skipped: ``(preset, dataset, reason)`` for incompatible pairs.
         problems: exceptions that stop the suite from running as a whole.
+        unavailable: dataset → why it did not load, for datasets that the
+            ``only`` selection of :func:`check_suite` does not need (their pairs
+            are left out of ``pairs``; not a problem).
     """
 
     suite: Suite
@@ -604,6 +607,7 @@ class SuitePlan:
     overrides: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
     skipped: list[tuple[str, str, str]] = field(default_factory=list)
     problems: list[Exception] = field(default_factory=list)
+    unavailable: dict[str, str] = field(default_factory=dict)
 
     def raise_for_problems(self) -> None:
         """Raise one error listing every problem (SpecError first)."""
@@ -628,6 +632,8 @@ def check_suite(
     preset_dirs: list[Path] | None = None,
     data_dir: str | None = None,
     load_data: bool = True,
+    only: str | None = None,
+    dataset_cache: dict[Any, Any] | None = None,
 ) -> SuitePlan:
     """Resolve every name of ``suite``; collect problems instead of raising.
 
@@ -636,11 +642,25 @@ def check_suite(
         registries: where to look architectures and datasets up.
         preset_dirs: extra preset folders searched first.
         data_dir: passed to dataset loaders.
-        load_data: load the datasets (needed to run; ``list`` passes False and
-            only checks the names).
+        load_data: load the datasets (needed to run, and to tell whether their
+            files are there; False only checks the names).
+        only: the ``--only`` selection (:meth:`Suite.restrict`): a dataset that
+            no selected pair needs is still loaded, but failing to load is no
+            problem — it goes to :attr:`SuitePlan.unavailable` and its pairs are
+            left out (``--only 'zero_velocity/gas_furnace'`` runs without the CMU
+            files).
+        dataset_cache: a dict shared between calls (``list`` checks every suite
+            with one), so that each registry dataset is loaded once; keyed by
+            name, data folder and seed.
     """
     reg = registries or Registries()
     plan = SuitePlan(suite)
+    needed: set[str] | None = None
+    if only:
+        try:
+            needed = {d for _, d in suite.restrict(only).pairs()}
+        except SpecError as exc:
+            plan.problems.append(exc)
     for name in suite.presets:
         try:
             preset = load_preset(name, preset_dirs)
@@ -675,8 +695,9 @@ def check_suite(
     if known is not None:
         known |= set(suite.custom_datasets)
     for name in suite.datasets:
+        optional = needed is not None and name not in needed
         if name in suite.custom_datasets:
-            _load_custom(plan, name, data_dir, load_data)
+            _load_custom(plan, name, data_dir, load_data, optional)
             continue
         if known is not None and name not in known:
             plan.problems.append(
@@ -697,6 +718,9 @@ def check_suite(
                 lambda n=name: reg.load_dataset(
                     n, data_dir=data_dir, seed=suite.data_seed
                 ),
+                optional=optional,
+                cache=dataset_cache,
+                key=(reg.datasets, name, str(data_dir), suite.data_seed),
             )
     if not load_data:
         return plan
@@ -736,30 +760,56 @@ def check_suite(
     return plan
 
 
-def _load_into(plan: SuitePlan, name: str, load: Callable[[], Any]) -> None:
-    """``load()`` into ``plan.datasets[name]``; problems collected, not raised."""
-    try:
-        plan.datasets[name] = load()
-    except FileNotFoundError as exc:  # DatasetNotFoundError says what to fetch
-        plan.problems.append(
-            UnmetRequirementsError(f"dataset {name!r} is not available: {exc}")
+def _load_into(
+    plan: SuitePlan,
+    name: str,
+    load: Callable[[], Any],
+    *,
+    optional: bool = False,
+    cache: dict[Any, Any] | None = None,
+    key: Any = None,
+) -> None:
+    """``load()`` into ``plan.datasets[name]``; problems collected, not raised.
+
+    An ``optional`` dataset that fails goes to ``plan.unavailable`` instead.
+    ``cache[key]`` holds the dataset or the exception of an earlier call.
+    """
+    if cache is not None and key in cache:
+        got = cache[key]
+    else:
+        try:
+            got = load()
+        except Exception as exc:  # noqa: BLE001 - reported below
+            got = exc
+        if cache is not None:
+            cache[key] = got
+    if not isinstance(got, Exception):
+        plan.datasets[name] = got
+        return
+    if isinstance(got, FileNotFoundError):  # DatasetNotFoundError: what to fetch
+        problem = UnmetRequirementsError(f"dataset {name!r} is not available: {got}")
+    else:
+        problem = UnmetRequirementsError(
+            f"dataset {name!r} failed to load: {type(got).__name__}: {got}"
         )
-    except Exception as exc:  # noqa: BLE001 - reported, suite stops
-        plan.problems.append(
-            UnmetRequirementsError(
-                f"dataset {name!r} failed to load: {type(exc).__name__}: {exc}"
-            )
-        )
+    if optional:
+        plan.unavailable[name] = str(problem)
+    else:
+        plan.problems.append(problem)
 
 
-def _load_custom(plan: SuitePlan, name: str, data_dir: str | None, load: bool) -> None:
+def _load_custom(
+    plan: SuitePlan, name: str, data_dir: str | None, load: bool, optional: bool
+) -> None:
     """A suite-defined dataset into ``plan`` (problems collected, not raised)."""
     from rgp_zoo.data.mocap.trials import load_amc_dataset
 
     plan.groups[name] = "mocap"
     if load:
         spec = plan.suite.custom_datasets[name]
-        _load_into(plan, name, lambda: load_amc_dataset(spec, data_dir))
+        _load_into(
+            plan, name, lambda: load_amc_dataset(spec, data_dir), optional=optional
+        )
 
 
 def _lag_overrides(suite: Suite, architecture: Any, dataset: Any) -> dict[str, int]:
