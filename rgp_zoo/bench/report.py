@@ -111,7 +111,7 @@ def _badness(col: Column, mean: np.ndarray) -> np.ndarray:
     if col.orientation == "higher":
         return -mean
     if col.orientation == "nominal":
-        return np.abs(mean - col.level)
+        return np.abs(mean - col.nominal)
     return np.full_like(mean, np.nan)
 
 
@@ -232,7 +232,41 @@ _NEVER_BOLD = frozenset({"elbo_per_obs"})
 
 
 def _learned_only(col: Column) -> bool:
-    return col.variable.endswith("_seconds") or col.variable.startswith("foot_skate")
+    return (
+        col.variable.endswith("_seconds")
+        or col.variable.startswith("foot_skate")
+        or col.variable in PLAUSIBILITY_VARIABLES
+    )
+
+
+#: the motion-plausibility columns, in their own table per mocap dataset
+#: (:func:`plausibility_table`); the recorded frames' skate is shown, not ranked
+PLAUSIBILITY_VARIABLES = (
+    "foot_skate_path_median",
+    "foot_skate_mean_path",
+    "foot_skate_recorded",
+    "joint_speed_ratio",
+    "joint_speed_ratio_late",
+    "hip_swing_ratio",
+)
+
+
+def frozen_rows(ds, di: int) -> set[int]:  # noqa: ANN001
+    """Presets whose forecasts on dataset ``di`` are frozen on most finished seeds.
+
+    ``motion_frozen`` (:func:`rgp_zoo.bench.scoring.is_frozen`: a joint speed
+    ratio under 0.2, over the whole forecast or its second half) averaged over the
+    ok seeds, at least one half. Such a row is never bold in a plausibility column:
+    a frozen pose trivially has no foot skate.
+    """
+    if "motion_frozen" not in ds:
+        return set()
+    v = np.where(ds["status"].values[:, di, :] == "ok",
+                 ds["motion_frozen"].values[:, di, :], np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        m = np.nanmean(v, axis=-1)
+    return {int(i) for i in np.flatnonzero(np.nan_to_num(m, nan=0.0) >= 0.5)}
 
 
 def _reference_rows(ds, di: int) -> set[int]:  # noqa: ANN001
@@ -264,7 +298,7 @@ def _table_rows(ds, di: int, cols: list[Column]):  # noqa: ANN001, ANN202
     ]
     n_row = {i: int(np.sum(status[i] == "ok")) for i in keep}
     stats = [summarise(ds, c) for c in cols]
-    reference = _reference_rows(ds, di)
+    reference = _reference_rows(ds, di) | frozen_rows(ds, di)
     cells, bold = {}, {}
     for j, c in enumerate(cols):
         mean, se, n = (a[:, di] for a in stats[j])
@@ -277,6 +311,45 @@ def _table_rows(ds, di: int, cols: list[Column]):  # noqa: ANN001, ANN202
             cells[i, j] = _cell(float(mean[i]), float(se[i]), int(n[i]), n_row[i])
             bold[i, j] = i in best and cells[i, j] != "—"
     return presets, keep, n_row, cells, bold
+
+
+def plausibility_table(ds, di: int) -> list[str]:  # noqa: ANN001
+    """Motion plausibility of dataset ``di``'s forecasts against its recorded frames.
+
+    Foot skate per sample path (median over paths; the mean path beside it; the
+    recorded test frames' value at the same frame rate), and the ratios of the
+    forecasts' joint angular speed (whole forecast, second half) and hip swing
+    to the recorded frames' (1 = as much motion as the recording). Empty when
+    the results hold none of these (old harness, data without a skeleton).
+    Bold: lowest skate, ratio closest to 1, among learned, not frozen forecasts.
+    """
+    if not all(v in ds for v in PLAUSIBILITY_VARIABLES):
+        return []
+    cols = [column(v) for v in PLAUSIBILITY_VARIABLES]
+    if not np.isfinite(
+        np.stack([ds[v].values[:, di, :] for v in PLAUSIBILITY_VARIABLES])
+    ).any():
+        return []
+    presets, keep, n_row, cells, bold = _table_rows(ds, di, cols)
+    frozen = frozen_rows(ds, di)
+    keep = [i for i in keep if any(cells[i, j] != "—" for j in range(len(cols)))]
+    if not keep:
+        return []
+    out = [
+        "Motion plausibility (simulated frames after the seed window; foot skate "
+        "in cm/s with the ground at the 5th percentile of foot height; ratios "
+        "against the recorded test frames, 1 is best; *frozen*: a speed ratio "
+        "under 0.2, never bold):",
+        "",
+        "| preset | n | " + " | ".join(c.label for c in cols) + " | motion |",
+        "|---|---:|" + "---:|" * len(cols) + "---|",
+    ]
+    for i in keep:
+        row = [f"**{cells[i, j]}**" if bold[i, j] else cells[i, j]
+               for j in range(len(cols))]
+        flag = "frozen" if i in frozen else ""
+        out.append(f"| {presets[i]} | {n_row[i]} | " + " | ".join(row) + f" | {flag} |")
+    return out
 
 
 def _problems(ds, di: int) -> list[str]:  # noqa: ANN001
@@ -591,6 +664,9 @@ def render_markdown(  # noqa: ANN201
                     name = f"{presets[i]} †" if i in oracle else presets[i]
                     out.append(f"| {name} | {n_row[i]} | " + " | ".join(row) + " |")
                 out.append("")
+            plaus = plausibility_table(ds, di)
+            if plaus:
+                out += [*plaus, ""]
             probs = _problems(ds, di)
             if probs:
                 out += ["Not in the table:", "", *probs, ""]

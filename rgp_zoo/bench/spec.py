@@ -86,9 +86,12 @@ class Column:
         name: the name used in suites (``coverage_90`` = coverage at level 0.90).
         label: table header.
         orientation: ``"lower"`` / ``"higher"`` is better, or ``"nominal"``
-            (closest to ``level`` is best), or ``"none"`` (not ranked).
+            (closest to ``target`` is best), or ``"none"`` (not ranked).
         variable: the variable in ``results.nc``.
-        level: the nominal level for coverage columns.
+        level: the nominal level for coverage columns (selects the ``level``
+            coordinate of ``variable``).
+        target: the value a ``"nominal"`` column aims at (``None``: ``level``);
+            1.0 for the ratios of a forecast's motion to the recorded motion.
     """
 
     name: str
@@ -96,6 +99,12 @@ class Column:
     orientation: str
     variable: str
     level: float | None = None
+    target: float | None = None
+
+    @property
+    def nominal(self) -> float | None:
+        """What a ``"nominal"`` column's best value is closest to."""
+        return self.target if self.target is not None else self.level
 
 
 # Orientation is pinned by tests/bench/test_spec.py (STYLE §5: GPflow's harness
@@ -115,6 +124,26 @@ COLUMNS: dict[str, Column] = {
         Column("predict_seconds", "predict s", "lower", "predict_seconds"),
         Column("compile_seconds", "compile s", "lower", "compile_seconds"),
         Column("foot_skate", "foot skate cm/s", "lower", "foot_skate"),
+        Column(
+            "foot_skate_path_median", "skate/path cm/s", "lower",
+            "foot_skate_path_median",
+        ),
+        Column(
+            "foot_skate_mean_path", "skate mean path", "lower", "foot_skate_mean_path"
+        ),
+        Column("foot_skate_recorded", "skate recorded", "none", "foot_skate_recorded"),
+        Column(
+            "joint_speed_ratio", "speed ratio", "nominal", "joint_speed_ratio",
+            target=1.0,
+        ),
+        Column(
+            "joint_speed_ratio_late", "speed ratio (late)", "nominal",
+            "joint_speed_ratio_late", target=1.0,
+        ),
+        Column(
+            "hip_swing_ratio", "hip swing ratio", "nominal", "hip_swing_ratio",
+            target=1.0,
+        ),
         Column("mse_autonomous", "MSE (auto u)", "lower", "mse_autonomous"),
         Column("nlpd_autonomous", "NLPD (auto u)", "lower", "nlpd_autonomous"),
         Column("rmse_original", "RMSE (orig. units)", "lower", "rmse_original"),
