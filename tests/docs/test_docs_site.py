@@ -145,3 +145,20 @@ def test_pages_read_offline_at_1280_px(site, name):
     assert not broken, f"{where}: broken images {broken}"
     clipped = [t for t in got["tables"] if t["scroll"] > t["client"] + 2]
     assert not clipped, f"{where}: tables wider than their box: {clipped}"
+
+
+def test_the_landing_pages_headline_numbers_are_the_committed_ones():
+    """Every number of docs/index.md's headline table is printed on results/ci."""
+    index = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    ci = (ROOT / "docs" / "results" / "ci.md").read_text(encoding="utf-8")
+    cells = re.findall(r"\| (\d[^|]*± [^|]*?) (?=\|)", index)
+    assert len(cells) >= 10, cells
+    for cell in cells:
+        assert cell in ci, f"{cell!r} is not on docs/results/ci.md"
+
+
+def test_the_readme_and_the_quick_start_show_the_same_example():
+    def example(path: Path) -> list[str]:
+        return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+    assert example(ROOT / "README.md") == example(ROOT / "docs" / "quickstart.md")
