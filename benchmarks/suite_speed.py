@@ -77,15 +77,29 @@ def gemm_gflops(n: int = 1024, repeats: int = 5) -> float:
 def run_once(tree: Path, suite: Path, out: Path, data_dir: str) -> float:
     """Wall seconds of one suite run with the code in ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    cmd = [sys.executable, "-m", "rgp_zoo.bench", "run", "--suite", str(suite),
-           "--out", str(out), "--data-dir", data_dir, "--no-progress",
-           "--allow-dirty", "--keep-going"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "rgp_zoo.bench",
+        "run",
+        "--suite",
+        str(suite),
+        "--out",
+        str(out),
+        "--data-dir",
+        data_dir,
+        "--no-progress",
+        "--allow-dirty",
+        "--keep-going",
+    ]
     t = time.perf_counter()
     proc = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t
     if proc.returncode != 0:
-        raise RuntimeError(f"{tree}: {' '.join(cmd)} exited {proc.returncode}:\n"
-                           f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+        raise RuntimeError(
+            f"{tree}: {' '.join(cmd)} exited {proc.returncode}:\n"
+            f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
+        )
     return wall
 
 
@@ -95,8 +109,9 @@ def task_scores(out: Path) -> dict[str, float]:
     for rec in sorted((out / "tasks").glob("*.json")):
         r = json.loads(rec.read_text())
         k = r["key"]
-        scores[f"{k['preset']}/{k['dataset']}"] = r.get("metrics", {}).get("mse",
-                                                                             float("nan"))
+        scores[f"{k['preset']}/{k['dataset']}"] = r.get("metrics", {}).get(
+            "mse", float("nan")
+        )
     return scores
 
 
@@ -104,22 +119,38 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--old", required=True, help="the commit to compare against")
     ap.add_argument("--rounds", type=int, default=2, help="old/new pairs (default 2)")
-    ap.add_argument("--steps-factor", type=float, default=1.0,
-                    help="scale every preset's SVI steps (default 1: full budgets)")
+    ap.add_argument(
+        "--steps-factor",
+        type=float,
+        default=1.0,
+        help="scale every preset's SVI steps (default 1: full budgets)",
+    )
     ap.add_argument("--data-dir", default=str(ROOT.parent / "shared" / "data"))
-    ap.add_argument("--only", default=None,
-                    help="comma-separated preset/dataset pairs instead of the subset")
+    ap.add_argument(
+        "--only",
+        default=None,
+        help="comma-separated preset/dataset pairs instead of the subset",
+    )
     args = ap.parse_args(argv)
     pairs = SUBSET
     if args.only:
         pairs = tuple(tuple(x.split("/", 1)) for x in args.only.split(","))  # type: ignore[misc]
-    old_commit = subprocess.run(["git", "rev-parse", args.old], cwd=ROOT, check=True,
-                                capture_output=True, text=True).stdout.strip()
+    old_commit = subprocess.run(
+        ["git", "rev-parse", args.old],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     with tempfile.TemporaryDirectory(prefix="rgp_zoo_speed_") as tmp:
         tmp_path = Path(tmp)
         old_tree = tmp_path / "old"
-        subprocess.run(["git", "worktree", "add", "--detach", str(old_tree), old_commit],
-                       cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(old_tree), old_commit],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         try:
             suite = tmp_path / "speed_subset.toml"
             suite.write_text(suite_toml(pairs, args.steps_factor))
@@ -134,20 +165,28 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"round {r} {which}: {times[which][-1]:.1f} s", flush=True)
             rate1 = gemm_gflops()
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(old_tree)],
-                           cwd=ROOT, capture_output=True)
+            subprocess.run(
+                ["git", "worktree", "remove", "--force", str(old_tree)],
+                cwd=ROOT,
+                capture_output=True,
+            )
     ratios = [n / o for o, n in zip(times["old"], times["new"], strict=True)]
-    print(f"\nold {old_commit[:12]} vs new (this tree), {len(pairs)} tasks, "
-          f"steps factor {args.steps_factor:g}; f64 GEMM {rate0:.1f} → {rate1:.1f} "
-          f"GFLOP/s")
+    print(
+        f"\nold {old_commit[:12]} vs new (this tree), {len(pairs)} tasks, "
+        f"steps factor {args.steps_factor:g}; f64 GEMM {rate0:.1f} → {rate1:.1f} "
+        f"GFLOP/s"
+    )
     print("| round | old s | new s | new/old |\n|---:|---:|---:|---:|")
     for r, (o, n) in enumerate(zip(times["old"], times["new"], strict=True)):
         print(f"| {r} | {o:.1f} | {n:.1f} | {n / o:.3f} |")
-    print(f"\nmedian new/old {statistics.median(ratios):.3f} "
-          f"(speed-up {1 / statistics.median(ratios):.2f}x)")
+    print(
+        f"\nmedian new/old {statistics.median(ratios):.3f} "
+        f"(speed-up {1 / statistics.median(ratios):.2f}x)"
+    )
     print("\n| task | MSE old | MSE new |\n|---|---:|---:|")
     for k in sorted(scores["old"]):
-        print(f"| {k} | {scores['old'][k]:.4f} | {scores['new'].get(k, float('nan')):.4f} |")
+        new = scores["new"].get(k, float("nan"))
+        print(f"| {k} | {scores['old'][k]:.4f} | {new:.4f} |")
     return 0
 
 
