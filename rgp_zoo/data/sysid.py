@@ -8,18 +8,18 @@ Tanks: the estimation record, then the validation record). Normalise with the
 *training* statistics (the protocol layer does this) and simulate the test part
 from its inputs alone.
 
-=============== ========================== ====== ======= ============
-name            file                       T      train   lags (L_y, L_u)
-=============== ========================== ====== ======= ============
-actuator        rgp_daisy/actuator.mat     1024   512     (10, 10)
-ballbeam        rgp_daisy/ballbeam.dat     1000   500     (10, 10)
-drive           rgp_daisy/drive.mat        500    250     (10, 10)
-dryer           rgp_daisy/dryer.dat        1000   500     (2, 2)
-flutter         rgp_daisy/flutter.dat      1024   512     (5, 5)
-gas_furnace     rgp_daisy/gas_furnace.csv  296    148     (3, 3)
-tank            rgp_daisy/tank.mat         2500   1250    (3, 1)
-cascaded_tanks  cascaded_tanks/…Benchmark  1024+1024 1024 free choice
-=============== ========================== ====== ======= ============
+============== ========================= ========= ===== ===============
+name           file                      T         train lags (L_y, L_u)
+============== ========================= ========= ===== ===============
+actuator       rgp_daisy/actuator.mat    1024      512   (10, 10)
+ballbeam       rgp_daisy/ballbeam.dat    1000      500   (10, 10)
+drive          rgp_daisy/drive.mat       500       250   (10, 10)
+dryer          rgp_daisy/dryer.dat       1000      500   (2, 2)
+flutter        rgp_daisy/flutter.dat     1024      512   (5, 5)
+gas_furnace    rgp_daisy/gas_furnace.csv 296       148   (3, 3)
+tank           rgp_daisy/tank.mat        2500      1250  (3, 1)
+cascaded_tanks cascaded_tanks/…Benchmark 1024+1024 1024  free choice
+============== ========================= ========= ===== ===============
 """
 
 from __future__ import annotations

@@ -33,13 +33,13 @@ latent window (most recent first), ``e_t`` the exogenous window (controls ``ū_t
 for the first layer, the window of the layer below for stacked layers) and
 ``c_t`` observation features chosen by ``RecognitionConfig.kind``:
 
-==========  =======================================================================
-kind        ``c_t``
-==========  =======================================================================
-``control`` none: the thesis's MLP on ``[h̄_{t−1}, ū_t]``
-``window``  the next W frames ``y_t … y_{t+W−1}`` of the subsequence and their mask
-``gru``     the state of a backward GRU over ``[y, u]``: a summary of ``y_{t:T}``
-==========  =======================================================================
+============  =====================================================================
+kind          ``c_t``
+============  =====================================================================
+``control``   none: the thesis's MLP on ``[h̄_{t−1}, ū_t]``
+``window``    the next W frames ``y_t … y_{t+W−1}`` of the subsequence and their mask
+``gru``       the state of a backward GRU over ``[y, u]``: a summary of ``y_{t:T}``
+============  =====================================================================
 
 The observation kinds read from ``t`` onwards because the exact posterior of a
 (higher-order) Markov latent chain factorises as ``∏_t p(h_t | h̄_{t−1}, y_{t:T})``

@@ -211,7 +211,7 @@ def foot_skate(
 
 
 def bone_length_error(positions: np.ndarray, skeleton: Skeleton) -> float:
-    """Mean |FK segment length − rest length| over frames and bones, in cm."""
+    """Mean ``|FK segment length − rest length|`` over frames and bones, in cm."""
     p = _check_positions(positions, skeleton)
     rest = np.array(
         [np.linalg.norm(skeleton.bone(n).offset) for n in skeleton.joint_names[1:]]
