@@ -12,6 +12,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: written by ``benchmarks/profile_suite.py --json`` (rendered when present)
+SUITE_PROFILE = ROOT / "benchmarks" / "results" / "suite_profile.json"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from perf_svi import (  # noqa: E402
@@ -331,7 +333,6 @@ def render(report: dict) -> str:
         f"Command: `{report['command']}` (mode `{report['mode']}`, "
         f"{report['wall_s']:.0f} s wall).",
         "",
-        _updated_line(report),
         f"Machine: {m['cpu']}, {m['cores']} cores, {m['memory']}, {m['os']}, "
         f"Python {m['python']}; "
         + ", ".join(f"{k} {v}" for k, v in m["versions"].items())
@@ -343,6 +344,7 @@ def render(report: dict) -> str:
         "below is measured in one process with the steps interleaved.",
         "",
     ]
+    lines += suite_profile_section()
     ceil = report["ceiling"]
     lines += [
         "## Matmul ceiling",
@@ -770,7 +772,69 @@ def render(report: dict) -> str:
     prec = report.get("precision")
     if prec:
         lines += ["## Float32 kernel matrices", "", prec, ""]
+    updated = _updated_line(report)
+    if updated:
+        lines += [
+            "## Re-measurements",
+            "",
+            "Parts measured again after the run above (each line names the parts, "
+            "the command and the load before and after):",
+            "",
+            updated,
+        ]
     return "\n".join(lines)
+
+
+def _plateau_lines(plateau: list[dict]) -> list[str]:
+    def early(by_preset: dict[str, float]) -> str:
+        cut = [f"{k} {100 * v:.0f} %" for k, v in by_preset.items() if v < 0.995]
+        return ", ".join(cut) or "none"
+
+    return [
+        "A convergence rule cannot shorten these fits much: a smoothed-ELBO "
+        "plateau rule (stop when the mean ELBO/obs of the last W steps exceeds "
+        "that of the W before by less than g, checked every 50 steps after "
+        "2 W), run over the committed ELBO traces, keeps this share of the "
+        "SVI steps:",
+        "",
+        "| W | g (nats/obs) | steps kept | presets it would stop early |",
+        "|---:|---:|---:|---|",
+        *[
+            f"| {p['window']} | {p['gain']:g} | {100 * p['kept']:.0f} % | "
+            f"{early(p['by_preset'])} |"
+            for p in plateau
+        ],
+        "",
+    ]
+
+
+def suite_profile_section(path: Path = SUITE_PROFILE) -> list[str]:
+    """``## Where a suite's time goes`` from ``benchmarks/profile_suite.py``'s JSON
+    (nothing when the file is absent)."""
+    if not path.exists():
+        return []
+    import profile_suite
+
+    prof = json.loads(path.read_text())
+    steps = sum(r["steps"] for r in prof["rows"])
+    fo = sum(r["total"] for r in prof["rows"] if r["preset"].startswith("fo_"))
+    total = prof["total_seconds"] or float("nan")
+    out = [
+        "## Where a suite's time goes",
+        "",
+        f"Task wall time of the committed `{prof['suite']}` suite by preset and "
+        f"phase ({prof['tasks']} tasks, {total:.0f} s, results of commit "
+        f"`{prof['commit'][:12]}`, created {prof['created']}; "
+        f"`python benchmarks/profile_suite.py benchmarks/results/{prof['suite']} "
+        f"--json {path.relative_to(ROOT)}`). SVI steps are "
+        f"{100 * steps / total:.0f} % of it and the fully observed skeleton "
+        f"presets {100 * fo / total:.0f} %; compilation, prediction and scoring "
+        "are small beside them.",
+        "",
+        profile_suite.markdown(prof),
+        "",
+    ]
+    return out + (_plateau_lines(prof["plateau"]) if prof.get("plateau") else [])
 
 
 def write_doc(report: dict, path: Path) -> None:

@@ -1343,20 +1343,17 @@ def plot_scaling(scaling: dict) -> list[str]:
         rows = [r for r in scaling["vs_m"] if r["estimator"] == est]
         ms = np.array([r["m"] for r in rows], float)
         t = np.array([r["epoch_ms"] for r in rows])
-        ax.loglog(ms, t, marker + "-", label=f"measured, {est}")
+        (line,) = ax.loglog(ms, t, marker + "-", label=f"measured, {est}")
         # the FLOP model's shape, scaled to the measurement at the middle M
         fl = np.array(
             [floor_flops(scaling["d_in"], int(m), scaling["b"], P_OUT, est) for m in ms]
         )
         mid = len(ms) // 2
-        ax.loglog(ms, fl * t[mid] / fl[mid], ":", color="gray")
-    ax.plot(
-        [],
-        [],
-        ":",
-        color="gray",
-        label="FLOP model (B·M·D + M²B + P·M³), scaled at M = 100",
-    )
+        ax.loglog(
+            ms, fl * t[mid] / fl[mid], ":", color=line.get_color(),
+            label=f"FLOP model, {est} (B·M·D + M²B + P·M³), scaled at "
+            f"M = {int(ms[mid])}",
+        )
     ax.set_xlabel("inducing points M")
     ax.set_ylabel("time per epoch [ms]")
     ax.set_xticks(ms, [str(int(m)) for m in ms])

@@ -30,6 +30,55 @@ import numpy as np
 
 PHASES = ("compile", "steps", "predict+score", "other")
 
+#: (W, g) pairs of the plateau-rule analysis (:func:`plateau_kept`)
+PLATEAU_RULES = ((100, 1e-3), (200, 1e-3), (200, 3e-3))
+
+
+def plateau_stop(trace: np.ndarray, window: int, gain: float, every: int = 50) -> int:
+    """Steps a smoothed-ELBO plateau rule would run on an ELBO/obs trace.
+
+    The rule stops at the first check (every ``every`` steps, from ``2 window``
+    on) where the mean of the last ``window`` values exceeds the mean of the
+    ``window`` before by less than ``gain``; it runs the whole trace otherwise.
+    """
+    n = len(trace)
+    for i in range(2 * window, n + 1, every):
+        if (
+            trace[i - window : i].mean() - trace[i - 2 * window : i - window].mean()
+            < gain
+        ):
+            return i
+    return n
+
+
+def plateau_kept(ds, rules=PLATEAU_RULES) -> list[dict]:  # noqa: ANN001
+    """Share of the SVI steps each plateau rule keeps, over the stored traces.
+
+    Traces of at least 300 logged steps only (closed-form fits have one value).
+    """
+    tr = ds["elbo_trace"].values
+    out = []
+    for window, gain in rules:
+        used = total = 0
+        by_preset: dict[str, list[float]] = {}
+        for pi, p in enumerate(str(x) for x in ds["preset"].values):
+            for t in tr[pi].reshape(-1, tr.shape[-1]):
+                t = t[np.isfinite(t)]
+                if len(t) < 300:
+                    continue
+                s = plateau_stop(t, window, gain)
+                used, total = used + s, total + len(t)
+                by_preset.setdefault(p, []).append(s / len(t))
+        out.append(
+            {
+                "window": window,
+                "gain": gain,
+                "kept": used / total if total else 1.0,
+                "by_preset": {k: float(np.mean(v)) for k, v in by_preset.items()},
+            }
+        )
+    return out
+
 
 def _ok(ds, var: str) -> np.ndarray:  # noqa: ANN001
     """``var`` on (preset, dataset, seed) with NaN where the task did not finish."""
@@ -69,17 +118,19 @@ def profile(folder: str | Path) -> dict:
         phases["other"] = total - sum(phases.values())
         n_steps = steps_run[i][m]
         svi = n_steps > 1
-        rows.append({
-            "preset": p,
-            "tasks": int(m.sum()),
-            "steps_per_task": float(np.mean(n_steps[svi])) if svi.any() else 0.0,
-            "seconds_per_step": (
-                phases["steps"] / float(n_steps[svi].sum()) if svi.any() else None
-            ),
-            **phases,
-            "total": total,
-            "share": total / total_all if total_all else float("nan"),
-        })
+        rows.append(
+            {
+                "preset": p,
+                "tasks": int(m.sum()),
+                "steps_per_task": float(np.mean(n_steps[svi])) if svi.any() else 0.0,
+                "seconds_per_step": (
+                    phases["steps"] / float(n_steps[svi].sum()) if svi.any() else None
+                ),
+                **phases,
+                "total": total,
+                "share": total / total_all if total_all else float("nan"),
+            }
+        )
     rows.sort(key=lambda r: -r["total"])
     return {
         "suite": str(ds.attrs.get("suite", "")),
@@ -89,6 +140,7 @@ def profile(folder: str | Path) -> dict:
         "rows": rows,
         "tasks": int(done.sum()),
         "total_seconds": total_all,
+        "plateau": plateau_kept(ds),
     }
 
 
@@ -121,9 +173,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="also write the profile here")
     args = ap.parse_args(argv)
     prof = profile(args.folder)
-    print(f"Suite {prof['suite']} at {prof['commit']} ({prof['created']}): "
-          f"{prof['tasks']} tasks, {prof['total_seconds']:.0f} s of task wall time")
+    print(
+        f"Suite {prof['suite']} at {prof['commit']} ({prof['created']}): "
+        f"{prof['tasks']} tasks, {prof['total_seconds']:.0f} s of task wall time"
+    )
     print(markdown(prof))
+    for p in prof["plateau"]:
+        print(
+            f"plateau rule W={p['window']} g={p['gain']:g}: keeps "
+            f"{100 * p['kept']:.0f} % of the SVI steps"
+        )
     if args.json:
         from rgp_zoo.io import atomic_write_bytes
 
