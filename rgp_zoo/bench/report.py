@@ -51,6 +51,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -752,12 +753,27 @@ def _grid(n: int, ncols: int = 4) -> tuple[int, int]:
     return math.ceil(n / c), c
 
 
+def preset_style(i: int, n: int) -> dict[str, Any]:
+    """Line colour (and dashes past 20) of preset ``i`` of ``n`` in every plot.
+
+    Up to 10 presets: matplotlib's ``tab10``; up to 20: ``tab20``, so no two
+    presets share a colour; beyond 20 the colours repeat with dotted lines.
+    """
+    import matplotlib
+
+    cmap = matplotlib.colormaps["tab10" if n <= 10 else "tab20"]
+    style: dict[str, Any] = {"color": cmap(i % cmap.N)}
+    if i >= cmap.N:
+        style["linestyle"] = ":"
+    return style
+
+
 def _figure_legend(fig, presets: list[str], drawn: set[int], note: str = "") -> None:  # noqa: ANN001
-    """One legend above the panels: every preset drawn, colour fixed by index."""
+    """One legend above the panels: every preset drawn, style fixed by index."""
     from matplotlib.lines import Line2D
 
     handles = [
-        Line2D([], [], color=f"C{i % 10}", label=p)
+        Line2D([], [], label=p, **preset_style(i, len(presets)))
         for i, p in enumerate(presets)
         if i in drawn
     ]
@@ -877,12 +893,13 @@ def write_plots(ds, folder: Path, summaries: dict | None = None) -> list[Path]: 
                 y = tr[pi, di]
                 fin = np.isfinite(y)
                 if fin.sum() == 1:  # closed form: its evidence, no training
-                    ax.axhline(y[fin][0], color=f"C{pi % 10}", lw=1, ls="--")
+                    closed = {**preset_style(pi, len(presets)), "linestyle": "--"}
+                    ax.axhline(y[fin][0], lw=1, **closed)
                     tails.append(y[fin])
                     drawn.add(pi)
                 elif fin.any():
                     y = y[: np.flatnonzero(fin)[-1] + 1]
-                    ax.plot(y, color=f"C{pi % 10}", lw=1)
+                    ax.plot(y, lw=1, **preset_style(pi, len(presets)))
                     tails.append(y[len(y) // 5 :])
                     drawn.add(pi)
             if tails:
@@ -925,7 +942,7 @@ def write_plots(ds, folder: Path, summaries: dict | None = None) -> list[Path]: 
                 lines = [_smooth(m[pi, k], w) for pi in range(len(presets))]
                 for pi, y in enumerate(lines):
                     if np.isfinite(y).any():
-                        ax.plot(h, y, color=f"C{pi % 10}", lw=1)
+                        ax.plot(h, y, lw=1, **preset_style(pi, len(presets)))
                         drawn.add(pi)
                 ax.set_yscale("log")
                 _log_floor(ax, lines)
@@ -962,7 +979,8 @@ def write_plots(ds, folder: Path, summaries: dict | None = None) -> list[Path]: 
             ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--")
             for pi in range(len(presets)):
                 if np.isfinite(cov[pi, k]).any():
-                    ax.plot(lv, cov[pi, k], marker="o", color=f"C{pi % 10}", lw=1)
+                    ax.plot(lv, cov[pi, k], marker="o", lw=1,
+                            **preset_style(pi, len(presets)))
                     drawn.add(pi)
             ax.set(
                 title=datasets[k],

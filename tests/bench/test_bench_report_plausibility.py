@@ -68,3 +68,12 @@ def test_no_table_without_plausibility_scores(tmp_path: Path) -> None:
     ds = read_results(folder)
     assert plausibility_table(ds, 0) == []
     assert "Motion plausibility" not in render_markdown(ds)
+
+
+def test_sixteen_presets_get_sixteen_colours() -> None:
+    from rgp_zoo.bench.report import preset_style
+
+    colours = {preset_style(i, 16)["color"] for i in range(16)}
+    assert len(colours) == 16
+    assert preset_style(20, 25).get("linestyle") == ":"  # beyond tab20: dotted
+    assert preset_style(3, 5)["color"] != preset_style(13, 16)["color"]
