@@ -223,6 +223,74 @@ def study(dataset: str, preset_name: str, data_dir: str, seed: int, num_paths: i
     }
 
 
+#: the harness's recalibration (rgp_zoo.bench.calibration), appended to the page
+HARNESS_SECTION = r"""## Calibration inside the harness
+
+The study above fits its factor outside the harness, for one preset and seed. A
+suite can ask the harness to recalibrate **every probabilistic task**, on that
+task's training data only, and to store the calibrated scores beside the raw
+ones (`rgp_zoo.bench.calibration`):
+
+```toml
+calibration = "tail"          # or "loo"; absent: no calibration
+calibration_fraction = 0.3    # "tail" only (default 0.3)
+```
+
+Both keys enter the task hash only when set, so suites without them keep their
+hashes and results.
+
+**Calibration forecasts.** `"tail"`: each training sequence of $T$ frames is cut
+into a head of $T-n$ frames and a tail of $n = \max(\lceil fT\rceil, L+5)$ ($f$ the
+fraction, $L$ the seed length); a sequence whose head or tail would be shorter
+than $L+5$ frames gives no tail and is kept whole in the fit; if no sequence
+gives a tail the task fails with an error that says so. The preset is fitted on
+the heads with the task's training budget, fit seed and restarts, and every tail
+is free-simulated from its first $L$ frames exactly as a test sequence is scored
+(the heads' statistics, the suite's `num_paths` and `horizon`). `"loo"`: for each
+of the $N \ge 2$ training sequences, the preset is fitted on the other $N-1$ and
+that sequence is simulated from its first $L$ frames. Use `"loo"` where the
+training sequences are too short for a tail (CMU running: 40–44 frames with
+$L = 20$), `"tail"` where there is one training record (the system
+identification sets).
+
+**Factors.** Rescaling the $S$ paths about their mean,
+$\tilde y_{s,t} = \bar y_t + c\,(y_{s,t} - \bar y_t)$, moves every sample quantile
+to $\bar y_t + c\,(q_t - \bar y_t)$, so the set of $c$ under which a true value is
+inside the central interval of level $l$ is an interval $[c_{lo}, c_{hi}]$, and
+the coverage of the calibration forecasts at any $c$ is exact without
+re-simulating. Over the channels that move in training, in the honest units:
+
+* the **single factor** $s$ minimises the calibration error of the calibration
+  forecasts, $\frac1K\sum_l |\mathrm{cov}_l(s) - l|$ over the suite's levels,
+  where $\mathrm{cov}_l$ is the mean over calibration sequences of each one's
+  coverage (as a task's coverage is the mean over its test sequences), searched
+  on 4001 factors evenly spaced in $\log c$ from 0.02 to 50; where a range of
+  factors ties, the middle one;
+* the **per-step factor** $s_h$ ($h = 1, 2, \dots$ steps after the seed): the same
+  criterion in bins of consecutive steps holding at least 200 values each, a
+  weighted isotonic fit of $\log s$ over the bins (rising or falling, whichever
+  fits better), linear between bin centres and flat before the first and beyond
+  the last: steps past the longest calibration forecast take its factor.
+
+**Applied unchanged to the test forecasts.** Each test sequence's honest paths are
+rescaled by $s$ (resp. $s_h$) about their mean and rescored by the one scoring
+path (`score_paths`); the mean path, so every MSE, is unchanged, and rescaling
+commutes with the affine normalisation. Point forecasts (one path, no spread:
+`zero_velocity`) are not calibrated: every calibrated score is NaN and no
+calibration fit runs.
+
+**Stored** (`results.nc`, dims `preset × dataset × seed`): `coverage_cal(level)`,
+`calibration_error_cal`, `nlpd_cal`, `crps_cal` (with $s$), `coverage_cal_h(level)`,
+`calibration_error_cal_h`, `nlpd_cal_h`, `crps_cal_h` (with $s_h$), each also per
+test sequence (`*_seq`); `spread_factor`, `spread_factor_h(horizon)` (the factor
+applied at each test step); `coverage_per_step`, `coverage_cal_per_step`,
+`coverage_cal_h_per_step` `(horizon, level)`; `calibration_seconds`, the wall
+time of the calibration fits and simulations. The raw `coverage`,
+`calibration_error`, `nlpd` and `crps` keep their meaning and values. Each task
+record also lists its calibration sequences and their coverage before and after.
+"""
+
+
 def render(report: dict) -> str:
     """``docs/calibration.md`` from the JSON report."""
     lines = [
@@ -275,7 +343,7 @@ def render(report: dict) -> str:
                 + ", ".join("—" if not np.isfinite(v) else f"{v:.2f}" for v in r["coverage_90 by horizon"])
             )
         lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines) + HARNESS_SECTION
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -43,12 +43,18 @@ harness does. For a preset with normalisation scheme ``s`` (``per_sequence``,
    percentile of foot height, the recorded frames' under the same rule; joint
    angular speed and hip swing ratios against the recorded frames, and the
    ``motion_frozen`` flag. NaN for data without a skeleton.
+6. **Calibration (opt-in, suite key ``calibration``).** Spread factors fitted on
+   the training data alone (the tails of the training sequences or
+   leave-one-sequence-out, simulated as in step 2) rescale the honest test paths
+   about their mean, which are rescored as in step 3 (``*_cal``, ``*_cal_h``,
+   ``spread_factor``; :mod:`rgp_zoo.bench.calibration`).
 
 Every scalar score is the mean over test sequences (each scored on its own);
 per-step scores are averaged over the sequences that reach that step. Every metric
 is also kept per sequence, with group (class label) means.
 
-Cost: one ``fit`` plus one to three ``predict`` calls per test sequence.
+Cost: one ``fit`` plus one to three ``predict`` calls per test sequence
+(calibration: one more fit, or one per training sequence).
 """
 
 from __future__ import annotations
@@ -85,8 +91,10 @@ __all__ = [
     "honest_normaliser",
     "is_derived_control",
     "resolved_input_delay",
+    "fit_preset",
     "restart_seeds",
     "score_fitted",
+    "simulate_honest",
 ]
 
 # how tasks are simulated and scored: part of every task's hash, so records scored
@@ -120,6 +128,9 @@ class ProtocolResult:
             original units, for the ArviZ posterior-predictive file.
         samples_normalised: the same in honest units.
         deterministic: the forecasts carry no spread.
+        calibration: what :mod:`rgp_zoo.bench.calibration` fitted (``None``: not
+            asked for, or a point forecast).
+        calibration_seconds: its wall time (``None``: not asked for).
     """
 
     metrics: dict[str, Any]
@@ -136,6 +147,8 @@ class ProtocolResult:
     samples_normalised: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(
         default_factory=dict
     )
+    calibration: dict[str, Any] | None = None
+    calibration_seconds: float | None = None
 
 
 def honest_normaliser(
@@ -373,6 +386,7 @@ def evaluate(
     skeleton: Any = None,
     restarts: int = 1,
     k_step: int | None = None,
+    calibration: Any = None,
 ) -> ProtocolResult:
     """Fit one task and score it (see the module docstring).
 
@@ -395,30 +409,29 @@ def evaluate(
             start's ELBO and the chosen start are stored in ``metrics``
             (``restart_elbos``, ``restart_chosen``). Test data plays no part.
         k_step: also score ``k``-step-ahead forecasts (see :func:`score_fitted`).
+        calibration: a :class:`~rgp_zoo.bench.calibration.CalibrationSettings`:
+            fit spread factors on the training data only
+            (:func:`~rgp_zoo.bench.calibration.fit_calibration`) and add the
+            calibrated scores (``*_cal``, ``*_cal_h``, ``spread_factor``);
+            ``None``: none. Point forecasts are left uncalibrated (NaN).
 
     Raises:
         ConfigError: ``restarts`` is not a positive integer.
+        CalibrationError: no training sequence can give a calibration forecast.
         Whatever fitting or prediction raises (the runner records it).
     """
     if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
         from rgp_zoo.models.base import ConfigError
 
         raise ConfigError(f"restarts must be an integer >= 1, got {restarts!r}")
-    proto = preset.protocol
-    config = preset.build_config(architecture)
-    train_d = _delayed_batch(train, proto)
-    train_n = normalise_batch(
-        train_d,
-        fit_normalisers(train_d, proto.normalisation, normalise_u=proto.normalise_u),
+    fitted, starts, elbos, chosen, fit_wall = fit_preset(
+        architecture,
+        preset,
+        train,
+        train_config=train_config,
+        seed=seed,
+        restarts=restarts,
     )
-    t0 = time.perf_counter()
-    starts = []
-    for start_seed in restart_seeds(seed, restarts):
-        starts.append(architecture.fit(train_n, config, train_config, seed=start_seed))
-    fit_wall = time.perf_counter() - t0
-    elbos = [_finite_or_nan(f.final_elbo_per_obs) for f in starts]
-    chosen = best_start(elbos)
-    fitted = starts[chosen]
     result = score_fitted(
         architecture,
         fitted,
@@ -437,7 +450,60 @@ def evaluate(
     if restarts > 1:
         result.metrics["restart_elbos"] = elbos
         result.metrics["restart_chosen"] = chosen
+    if calibration is not None:
+        from rgp_zoo.bench.calibration import apply_calibration, fit_calibration
+
+        cal = None
+        if not result.deterministic:
+            cal = fit_calibration(
+                architecture,
+                preset,
+                train,
+                calibration,
+                train_config=train_config,
+                seed=seed,
+                num_paths=num_paths,
+                horizon=horizon,
+                levels=levels,
+                restarts=restarts,
+            )
+        apply_calibration(result, cal, preset=preset, train=train, levels=levels)
     return result
+
+
+def fit_preset(
+    architecture: Any,
+    preset: Any,
+    train: SequenceBatch,
+    *,
+    train_config: Any,
+    seed: int,
+    restarts: int = 1,
+) -> tuple[Any, list[Any], list[float], int, float]:
+    """Fit ``preset`` on ``train`` (original units) as :func:`evaluate` does.
+
+    The controls are delayed as the preset says, every sequence is normalised
+    under the preset's scheme with ``train``'s statistics, and ``restarts``
+    starts (:func:`restart_seeds`) are fitted; the best final training ELBO wins.
+
+    Returns:
+        ``(fitted, starts, elbos, chosen, wall_seconds)``.
+    """
+    proto = preset.protocol
+    config = preset.build_config(architecture)
+    train_d = _delayed_batch(train, proto)
+    train_n = normalise_batch(
+        train_d,
+        fit_normalisers(train_d, proto.normalisation, normalise_u=proto.normalise_u),
+    )
+    t0 = time.perf_counter()
+    starts = []
+    for start_seed in restart_seeds(seed, restarts):
+        starts.append(architecture.fit(train_n, config, train_config, seed=start_seed))
+    fit_wall = time.perf_counter() - t0
+    elbos = [_finite_or_nan(f.final_elbo_per_obs) for f in starts]
+    chosen = best_start(elbos)
+    return starts[chosen], starts, elbos, chosen, fit_wall
 
 
 def restart_seeds(seed: int, restarts: int) -> list[int]:
@@ -507,21 +573,13 @@ def score_fitted(
     scheme, L = proto.normalisation, proto.seed_length
     train = _delayed_batch(train, proto)  # controls as the model was trained
     moving = moving_channels(train)
-    honest_units = scoring_normalisers(train, test, "honest")
+    honest_units, model_units = _honest_units(train, test, proto)
     thesis_units = scoring_normalisers(train, test, "thesis")
     # the thesis re-simulation of per-sequence presets: each test sequence in its
     # own units, controls too when the preset normalises them
     thesis_model_units = fit_normalisers(
         _delayed_batch(test, proto), "per_sequence", normalise_u=proto.normalise_u
     )
-    model_units = model_normalisers(train, test, scheme, proto.normalise_u)
-    centring = getattr(proto, "test_centring", None) or "training"
-    if centring != "training":
-        spread = window_mean_spread(train, L) if centring == "offset" else None
-        model_units = [
-            seed_centred(n, s, L, spread)
-            for n, s in zip(model_units, test, strict=True)
-        ]
 
     seq_scores: dict[str, list[Any]] = {k: [] for k in _SCALARS + ("mse_thesis",)}
     seq_scores["coverage"] = []
@@ -548,12 +606,7 @@ def score_fitted(
         return pred, norm.inverse_y(np.asarray(pred.samples, dtype=np.float64))
 
     for i, seq in enumerate(test):
-        H = seq.T - L if horizon is None else min(horizon, seq.T - L)
-        if H < 1:
-            raise WindowError(
-                f"test sequence {seq.name!r} has T={seq.T} steps, not more than the "
-                f"seed window {L}: nothing to forecast"
-            )
+        H = _horizon(seq, L, horizon, "test")
         kw = dict(
             seed_length=L,
             horizon=H,
@@ -729,6 +782,93 @@ def score_fitted(
         ],
         samples_normalised=samples_n,
     )
+
+
+def _horizon(seq: Sequence, seed_length: int, horizon: int | None, what: str) -> int:
+    """``H = min(horizon, T − L)``; raises when nothing is left to forecast."""
+    H = seq.T - seed_length if horizon is None else min(horizon, seq.T - seed_length)
+    if H < 1:
+        raise WindowError(
+            f"{what} sequence {seq.name!r} has T={seq.T} steps, not more than the "
+            f"seed window {seed_length}: nothing to forecast"
+        )
+    return H
+
+
+def _honest_units(
+    train: SequenceBatch, test: SequenceBatch, proto: Any
+) -> tuple[list[Normaliser], list[Normaliser]]:
+    """Per test sequence: the honest scoring units and the model's input units.
+
+    ``train`` has its controls delayed already (:func:`_delayed_batch`).
+    """
+    L = proto.seed_length
+    honest = scoring_normalisers(train, test, "honest")
+    model = model_normalisers(train, test, proto.normalisation, proto.normalise_u)
+    centring = getattr(proto, "test_centring", None) or "training"
+    if centring != "training":
+        spread = window_mean_spread(train, L) if centring == "offset" else None
+        model = [
+            seed_centred(n, s, L, spread) for n, s in zip(model, test, strict=True)
+        ]
+    return honest, model
+
+
+def simulate_honest(
+    architecture: Any,
+    fitted: Any,
+    preset: Any,
+    train: SequenceBatch,
+    sequences: SequenceBatch,
+    *,
+    seed: int,
+    num_paths: int,
+    horizon: int | None,
+    seed_prefix: str = "",
+) -> list[tuple[np.ndarray, np.ndarray, Normaliser, bool]]:
+    """Free-simulate ``sequences`` as :func:`score_fitted` does its honest forecasts.
+
+    Same units, controls, input delay, seed length and horizon.
+
+    Args:
+        architecture: registry entry of ``fitted``.
+        fitted: the fitted model.
+        preset: its preset (protocol).
+        train: what ``fitted`` was fitted on, original units.
+        sequences: to simulate, original units.
+        seed: task seed; sequence ``s`` draws with
+            ``sequence_seed(seed, seed_prefix + s.name)``.
+        num_paths: S.
+        horizon: cap on simulated steps.
+        seed_prefix: keeps these draws apart from the test sequences'.
+
+    Returns:
+        Per sequence ``(paths (S, L+H, D), truth (L+H, D), honest normaliser,
+        deterministic)``, paths and truth in original units.
+    """
+    proto = preset.protocol
+    L = proto.seed_length
+    train = _delayed_batch(train, proto)
+    honest, model = _honest_units(train, sequences, proto)
+    out = []
+    for i, seq in enumerate(sequences):
+        H = _horizon(seq, L, horizon, "calibration")
+        seq_h = (
+            _training_stat_control(seq, honest[i]) if is_derived_control(seq) else seq
+        )
+        seq_in = delay_inputs(seq_h, resolved_input_delay(proto, seq))
+        pred = architecture.predict(
+            fitted,
+            model[i].transform(seq_in),
+            seed_length=L,
+            horizon=H,
+            num_paths=num_paths,
+            seed=sequence_seed(seed, seed_prefix + seq.name),
+        )
+        paths = model[i].inverse_y(np.asarray(pred.samples, dtype=np.float64))
+        truth = np.asarray(seq.y[: L + H], dtype=np.float64)
+        out.append((paths, truth, honest[i], bool(pred.deterministic)))
+    return out
 
 
 def _k_step_scores(

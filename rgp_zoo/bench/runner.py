@@ -8,7 +8,9 @@ returns a record (it never raises for a task's own failure):
 * ``status``: ``ok``; ``diverged`` (the fit raised a ``DivergenceError`` or the
   forecast is non-finite); ``failed`` (any other exception, or the wall-clock limit);
 * ``error`` (one line) and ``traceback``;
-* ``fit_seconds``, ``compile_seconds``, ``predict_seconds``, ``wall_seconds``;
+* ``fit_seconds``, ``compile_seconds``, ``predict_seconds``, ``wall_seconds``
+  (and ``calibration_seconds`` with ``calibration``, the recalibration fit's
+  wall time, :mod:`rgp_zoo.bench.calibration`);
 * ``elbo_trace``, ``metrics`` (overall), ``per_step`` (per horizon step),
   ``per_sequence``; ``task_hash`` (what the result depends on) and provenance.
 
@@ -114,6 +116,7 @@ class TaskPayload:
     skeleton: Any = None
     restarts: int = 1
     k_step: int | None = None
+    calibration: Any = None
 
 
 def _error_line(exc: BaseException) -> str:
@@ -224,6 +227,12 @@ def execute_task(payload: TaskPayload) -> tuple[dict[str, Any], dict | None]:
                 skeleton=payload.skeleton,
                 restarts=payload.restarts,
                 k_step=payload.k_step,
+                calibration=payload.calibration,
+            )
+        if payload.calibration is not None:  # only then: old records keep their keys
+            rec.update(
+                calibration=res.calibration,
+                calibration_seconds=res.calibration_seconds,
             )
         rec.update(
             metrics=res.metrics,
@@ -415,6 +424,7 @@ def build_payloads(
                     skeleton=getattr(plan.datasets[d], "skeleton", None),
                     restarts=suite.restarts,
                     k_step=suite.k_step,
+                    calibration=suite.calibration_settings,
                 )
             )
     return out

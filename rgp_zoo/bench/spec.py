@@ -239,6 +239,8 @@ _SUITE_KEYS: dict[str, Any] = {
     "restarts": int,
     "k_step": int,
     "test_centring": str,
+    "calibration": str,
+    "calibration_fraction": float,
 }
 LAG_MODES = ("dataset",)
 _BUDGET_KEYS = {f.name for f in dataclasses.fields(Budget)}
@@ -273,6 +275,11 @@ class Suite:
         test_centring: replaces the ``[protocol] test_centring`` of every preset
             that leaves it unset (``"offset"`` for data of other people, see
             :class:`~rgp_zoo.bench.presets.Protocol`); ``None``: the presets' own.
+        calibration: recalibrate every probabilistic task on its training data
+            (``"tail"`` or ``"loo"``, :mod:`rgp_zoo.bench.calibration`) and store
+            the calibrated scores beside the raw ones; ``None``: no calibration.
+        calibration_fraction: the tail's share of each training sequence for
+            ``calibration = "tail"`` (default 0.3).
         custom_datasets: name → dataset defined by the suite itself from data
             files (``[custom_datasets.NAME]`` with ``kind = "amc"``: any CMU
             trials, :class:`~rgp_zoo.data.mocap.trials.AMCDatasetSpec`).
@@ -303,6 +310,8 @@ class Suite:
     restarts: int = 1
     k_step: int | None = None
     test_centring: str | None = None
+    calibration: str | None = None
+    calibration_fraction: float | None = None
     path: Path | None = None
 
     def seeds_for(self, preset: str) -> int:
@@ -340,7 +349,25 @@ class Suite:
             out["restarts"] = self.restarts
         if self.k_step is not None:
             out["k_step"] = self.k_step
+        settings = self.calibration_settings
+        if settings is not None:
+            out.update(settings.identity())
         return out
+
+    @property
+    def calibration_settings(self) -> Any:
+        """The :class:`~rgp_zoo.bench.calibration.CalibrationSettings` (or None)."""
+        if self.calibration is None:
+            return None
+        from rgp_zoo.bench.calibration import (
+            DEFAULT_CALIBRATION_FRACTION,
+            CalibrationSettings,
+        )
+
+        f = self.calibration_fraction
+        return CalibrationSettings(
+            self.calibration, DEFAULT_CALIBRATION_FRACTION if f is None else f
+        )
 
     def restrict(self, pattern: str | None) -> Suite:
         """The suite cut down to pairs matching a glob (``--only``).
@@ -517,6 +544,7 @@ def parse_suite(
             f"{where(path, text, 'test_centring')}: test_centring must be one of "
             f"{list(TEST_CENTRINGS)}, got {data['test_centring']!r}"
         )
+    _check_calibration(path, text, data)
     train = data.get("train", {})
     bad = set(train) - _BUDGET_KEYS
     if bad:
@@ -554,8 +582,40 @@ def parse_suite(
         restarts=data.get("restarts", 1),
         k_step=data.get("k_step"),
         test_centring=data.get("test_centring"),
+        calibration=data.get("calibration"),
+        calibration_fraction=data.get("calibration_fraction"),
         path=path,
     )
+
+
+def _check_calibration(path, text, data: dict[str, Any]) -> None:  # noqa: ANN001
+    """``calibration`` names a method; ``calibration_fraction`` only with tails."""
+    from rgp_zoo.bench.calibration import (
+        CALIBRATION_METHODS,
+        CalibrationError,
+        CalibrationSettings,
+    )
+
+    method = data.get("calibration")
+    if "calibration" in data and method not in CALIBRATION_METHODS:
+        raise SpecError(
+            f"{where(path, text, 'calibration')}: calibration must be one of "
+            f"{list(CALIBRATION_METHODS)} (or absent: no calibration), got "
+            f"{method!r}"
+        )
+    if "calibration_fraction" in data:
+        if method != "tail":
+            raise SpecError(
+                f"{where(path, text, 'calibration_fraction')}: "
+                "calibration_fraction applies to calibration = 'tail' only, but "
+                f"calibration is {method!r}"
+            )
+        try:
+            CalibrationSettings(method, data["calibration_fraction"])
+        except CalibrationError as exc:
+            raise SpecError(
+                f"{where(path, text, 'calibration_fraction')}: {exc}"
+            ) from None
 
 
 def _custom_datasets(path, text, tables: dict[str, Any]) -> dict[str, Any]:  # noqa: ANN001

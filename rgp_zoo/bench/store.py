@@ -58,7 +58,14 @@ cm/s, ``joint_speed_ratio``, ``joint_speed_ratio_late``, ``hip_swing_ratio``,
 that did not compute them) each with its ``<name>_seq(sequence)``,
 ``sequence_label(dataset, sequence)`` (the test sequences' classes, ``""`` when
 unlabelled), ``fit_seconds``, ``predict_seconds``,
-``compile_seconds``, ``status`` (``ok``/``failed``/``diverged``/``skipped``/
+``compile_seconds``, the recalibrated scores of suites with ``calibration``
+(:mod:`rgp_zoo.bench.calibration`; NaN elsewhere): ``coverage_cal(level)``,
+``calibration_error_cal``, ``nlpd_cal``, ``crps_cal`` (single factor),
+``coverage_cal_h(level)``, ``calibration_error_cal_h``, ``nlpd_cal_h``,
+``crps_cal_h`` (per-step factor), each with its ``_seq(sequence[, level])``,
+``spread_factor``, ``spread_factor_h(horizon)``, ``coverage_per_step``,
+``coverage_cal_per_step``, ``coverage_cal_h_per_step`` ``(horizon, level)``,
+``calibration_seconds``; ``status`` (``ok``/``failed``/``diverged``/``skipped``/
 ``missing``), ``error``, ``task_seed``, ``commit`` (and ``command`` when the
 records carry it); ``config_hash(preset)``;
 provenance in ``attrs``. The sample files are InferenceData netCDF
@@ -127,6 +134,22 @@ PROTOCOL_SCALARS: tuple[str, ...] = (
 PROTOCOL_LEVEL_VARS: tuple[str, ...] = ("coverage_autonomous", "kstep_coverage")
 PROTOCOL_SEQUENCE_VARS: tuple[str, ...] = (
     "nlpd", "crps", "calibration_error", "mse_autonomous", "rmse_original",
+)
+# the recalibrated scores of rgp_zoo.bench.calibration (NaN for tasks of suites
+# without ``calibration``, point forecasts, and records of older harnesses)
+CALIBRATION_SCALARS: tuple[str, ...] = (
+    "calibration_error_cal",
+    "nlpd_cal",
+    "crps_cal",
+    "calibration_error_cal_h",
+    "nlpd_cal_h",
+    "crps_cal_h",
+)
+CALIBRATION_LEVEL_VARS: tuple[str, ...] = ("coverage_cal", "coverage_cal_h")
+CALIBRATION_STEP_LEVEL_VARS: tuple[str, ...] = (
+    "coverage_per_step",
+    "coverage_cal_per_step",
+    "coverage_cal_h_per_step",
 )
 STATUSES = ("ok", "failed", "diverged", "skipped", "missing")
 #: the lock file inside a results folder
@@ -715,13 +738,30 @@ def assemble(
         "foot_skate_truth",
         *PROTOCOL_SCALARS,
         *PLAUSIBILITY_SCORES,
+        *CALIBRATION_SCALARS,
+        "spread_factor",
     )
-    timing = ("fit_seconds", "predict_seconds", "compile_seconds", "wall_seconds")
+    timing = (
+        "fit_seconds",
+        "predict_seconds",
+        "compile_seconds",
+        "wall_seconds",
+        "calibration_seconds",
+    )
     arr = {k: np.full(shape, np.nan) for k in scalar_names + timing}
     cov = np.full(shape + (K,), np.nan)
-    level_vars = {k: np.full(shape + (K,), np.nan) for k in PROTOCOL_LEVEL_VARS}
+    level_vars = {
+        k: np.full(shape + (K,), np.nan)
+        for k in (*PROTOCOL_LEVEL_VARS, *CALIBRATION_LEVEL_VARS)
+    }
     seq_cov = np.full(shape + (Q, K), np.nan)
-    per_step = {k: np.full(shape + (H,), np.nan) for k in ("mse", "crps")}
+    seq_level = {k: np.full(shape + (Q, K), np.nan) for k in CALIBRATION_LEVEL_VARS}
+    per_step = {
+        k: np.full(shape + (H,), np.nan) for k in ("mse", "crps", "spread_factor_h")
+    }
+    step_level = {
+        k: np.full(shape + (H, K), np.nan) for k in CALIBRATION_STEP_LEVEL_VARS
+    }
     trace = np.full(shape + (T,), np.nan)
     seq_mse = {
         k: np.full(shape + (Q,), np.nan)
@@ -731,6 +771,7 @@ def assemble(
             "foot_skate",
             *PROTOCOL_SEQUENCE_VARS,
             *PLAUSIBILITY_SCORES,
+            *CALIBRATION_SCALARS,
         )
     }
     status = np.full(shape, "missing", dtype=object)
@@ -773,7 +814,15 @@ def assemble(
             for k in per_step:
                 v = np.asarray(r.get("per_step", {}).get(k, []), dtype=float)
                 per_step[k][idx + (slice(0, v.size),)] = v
+            for k, a in step_level.items():
+                v = np.asarray(r.get("per_step", {}).get(k, []), dtype=float)
+                if v.ndim == 2 and v.shape[1] == K:
+                    a[idx + (slice(0, v.shape[0]),)] = v
             qs = r.get("per_sequence", {})
+            for k, a in seq_level.items():
+                for j, c in enumerate(qs.get(k, [])):
+                    if isinstance(c, list) and len(c) == K:
+                        a[idx + (j,)] = c
             for k in seq_mse:
                 v = np.asarray(qs.get(k, []), dtype=float)
                 seq_mse[k][idx + (slice(0, v.size),)] = v
@@ -792,13 +841,18 @@ def assemble(
     data_vars["coverage"] = (dims + ("level",), cov)
     data_vars["mse_per_step"] = (dims + ("horizon",), per_step["mse"])
     data_vars["crps_per_step"] = (dims + ("horizon",), per_step["crps"])
+    data_vars["spread_factor_h"] = (dims + ("horizon",), per_step["spread_factor_h"])
+    for k, a in step_level.items():
+        data_vars[k] = (dims + ("horizon", "level"), a)
     data_vars["elbo_trace"] = (dims + ("step",), trace)
     data_vars["mse_seq"] = (dims + ("sequence",), seq_mse["mse"])
     data_vars["mse_thesis_seq"] = (dims + ("sequence",), seq_mse["mse_thesis"])
     data_vars["foot_skate_seq"] = (dims + ("sequence",), seq_mse["foot_skate"])
-    for k in (*PROTOCOL_SEQUENCE_VARS, *PLAUSIBILITY_SCORES):
+    for k in (*PROTOCOL_SEQUENCE_VARS, *PLAUSIBILITY_SCORES, *CALIBRATION_SCALARS):
         data_vars[f"{k}_seq"] = (dims + ("sequence",), seq_mse[k])
     data_vars["coverage_seq"] = (dims + ("sequence", "level"), seq_cov)
+    for k, a in seq_level.items():
+        data_vars[f"{k}_seq"] = (dims + ("sequence", "level"), a)
     for k, a in level_vars.items():
         data_vars[k] = (dims + ("level",), a)
     data_vars["status"] = (dims, status.astype(str))
@@ -896,7 +950,54 @@ def assemble(
         )
         ds[k].attrs["units"] = "cm/s"
     _plausibility_attrs(ds)
+    _calibration_attrs(ds)
     return ds
+
+
+_CAL_WHAT = {
+    "cal": "after rescaling each path about the mean by the task's spread_factor",
+    "cal_h": "after rescaling each path about the mean by spread_factor_h per step",
+}
+
+
+def _calibration_attrs(ds) -> None:  # noqa: ANN001 - xarray.Dataset
+    """Orientation and meaning of the recalibrated scores (calibration.py)."""
+    for v, what in _CAL_WHAT.items():
+        for k, orient in (
+            ("coverage", "nominal"),
+            ("calibration_error", "lower"),
+            ("nlpd", "lower"),
+            ("crps", "lower"),
+        ):
+            name = f"{k}_{v}"
+            ds[name].attrs["long_name"] = (
+                f"{k} of the honest test forecasts {what}; factors fitted on "
+                "training data only (rgp_zoo.bench.calibration)"
+            )
+            ds[name].attrs["orientation"] = orient
+            ds[f"{name}_seq"].attrs["long_name"] = ds[name].attrs["long_name"]
+    ds["spread_factor"].attrs["long_name"] = (
+        "single spread factor s fitted on the training data's calibration "
+        "forecasts (least calibration error over the levels); NaN: not calibrated"
+    )
+    ds["spread_factor_h"].attrs["long_name"] = (
+        "spread factor applied at each test horizon step (monotone in the step, "
+        "flat beyond the longest calibration forecast)"
+    )
+    for k, what in (
+        ("coverage_per_step", "raw paths"),
+        ("coverage_cal_per_step", "paths rescaled by spread_factor"),
+        ("coverage_cal_h_per_step", "paths rescaled by spread_factor_h"),
+    ):
+        ds[k].attrs["long_name"] = (
+            f"coverage per horizon step and level of the {what}, moving channels, "
+            "mean over the test sequences reaching the step (calibrated tasks only)"
+        )
+        ds[k].attrs["orientation"] = "nominal"
+    ds["calibration_seconds"].attrs["long_name"] = (
+        "wall time of the calibration fits and simulations"
+    )
+    ds["calibration_seconds"].attrs["units"] = "s"
 
 
 # what each plausibility score means, its units and orientation ("nominal" with
