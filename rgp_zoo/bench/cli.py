@@ -52,6 +52,19 @@ from rgp_zoo.runtime import COMPILE_PROFILES
 __all__ = ["main"]
 
 
+def _non_negative_int(text: str) -> int:
+    """An integer ≥ 0 (argparse type: a bad value is a usage error, exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer >= 0, got {text!r}"
+        ) from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     """An integer ≥ 1 (argparse type: a bad value is a usage error, exit 2)."""
     try:
@@ -126,6 +139,15 @@ def _parser() -> argparse.ArgumentParser:
         choices=("local", "process", "dask"),
         default=None,
         help="default: local for --jobs 1, else process",
+    )
+    r.add_argument(
+        "--worker-threads",
+        type=_non_negative_int,
+        default=None,
+        metavar="N",
+        help="compute threads (XLA, BLAS) of each process-executor worker "
+        "(default: the cores shared evenly between --jobs; 0: leave them as the "
+        "environment sets them)",
     )
     r.add_argument(
         "--scheduler",
@@ -279,6 +301,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         scheduler=args.scheduler,
         connect_timeout=args.scheduler_timeout,
+        threads=args.worker_threads,
     )
     if kind == "dask" and args.scheduler:
         client, _ = executor.connect()  # fail fast, before any output

@@ -96,8 +96,50 @@ class LocalExecutor:
                 return
 
 
-def _worker_main(conn) -> None:  # noqa: ANN001 - a multiprocessing Connection
-    """Loop of a spawned worker: receive a payload, send back (record, samples)."""
+def worker_thread_flags(threads: int) -> str:
+    """``XLA_FLAGS`` options that hold XLA's CPU thread pools to ``threads``.
+
+    XLA sizes its intra-op pool to every core of the machine; ``jobs`` workers
+    on ``jobs`` cores then run ``jobs²`` compute threads that preempt each other.
+    With one thread the Eigen pool is switched off altogether.
+    """
+    flags = [f"--intra_op_parallelism_threads={threads}"]
+    if threads == 1:
+        flags.insert(0, "--xla_cpu_multi_thread_eigen=false")
+    return " ".join(flags)
+
+
+def threads_per_worker(jobs: int, cores: int | None = None) -> int:
+    """Compute threads each of ``jobs`` workers gets: the cores shared evenly."""
+    if cores is None:
+        cores = (
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else os.cpu_count() or 1
+        )
+    return max(1, int(cores) // max(1, int(jobs)))
+
+
+def _limit_threads(threads: int | None) -> None:
+    """Set this (fresh) process's XLA and BLAS thread counts before JAX starts."""
+    if not threads:
+        return
+    current = os.environ.get("XLA_FLAGS", "").split()
+    names = {f.split("=", 1)[0] for f in current}
+    extra = [f for f in worker_thread_flags(threads).split()
+             if f.split("=", 1)[0] not in names]
+    os.environ["XLA_FLAGS"] = " ".join(current + extra)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(threads))
+
+
+def _worker_main(conn, threads: int | None = None) -> None:  # noqa: ANN001 - a Connection
+    """Loop of a spawned worker: receive a payload, send back (record, samples).
+
+    ``threads``: the worker's compute threads (:func:`_limit_threads`), set before
+    JAX is imported; ``None`` leaves the inherited settings.
+    """
+    _limit_threads(threads)
     import jax  # noqa: F401 - pay the import before the first task's clock starts
 
     from rgp_zoo.bench.runner import execute_task
@@ -114,18 +156,30 @@ def _worker_main(conn) -> None:  # noqa: ANN001 - a multiprocessing Connection
 
 
 class ProcessExecutor:
-    """A pool of ``jobs`` spawned worker processes with per-task hard limits."""
+    """A pool of ``jobs`` spawned worker processes with per-task hard limits.
+
+    Each worker's XLA and BLAS thread pools are held to ``threads`` (default:
+    the cores shared evenly, :func:`threads_per_worker`; ``0`` leaves the
+    inherited settings), so two workers on two cores do not run four compute
+    threads. Results do not depend on it (only the order of floating-point
+    reductions inside a kernel could, at rounding level).
+    """
 
     name = "process"
 
-    def __init__(self, jobs: int = 2, grace_s: float | None = None) -> None:
+    def __init__(
+        self, jobs: int = 2, grace_s: float | None = None, threads: int | None = None
+    ) -> None:
         self.jobs = max(1, int(jobs))
         self.grace_s = _grace(grace_s)
+        self.threads = threads_per_worker(self.jobs) if threads is None else threads
         self._ctx = mp.get_context("spawn")
 
     def _spawn(self):  # noqa: ANN202
         parent, child = self._ctx.Pipe()
-        proc = self._ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        proc = self._ctx.Process(
+            target=_worker_main, args=(child, self.threads or None), daemon=True
+        )
         proc.start()
         child.close()
         return proc, parent
@@ -380,14 +434,18 @@ def make_executor(
     jobs: int = 1,
     scheduler: str | None = None,
     connect_timeout: float = 10.0,
+    threads: int | None = None,
 ):  # noqa: ANN201
-    """Build the executor a CLI ``--executor`` names."""
+    """Build the executor a CLI ``--executor`` names.
+
+    ``threads``: the process workers' compute threads (:class:`ProcessExecutor`).
+    """
     if scheduler and kind != "dask":
         kind = "dask"
     if kind == "local":
         return LocalExecutor()
     if kind == "process":
-        return ProcessExecutor(jobs)
+        return ProcessExecutor(jobs, threads=threads)
     if kind == "dask":
         return DaskExecutor(jobs, scheduler, connect_timeout)
     raise ValueError(f"unknown executor {kind!r}; valid: local, process, dask")
