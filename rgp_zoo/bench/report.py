@@ -353,6 +353,78 @@ def plausibility_table(ds, di: int) -> list[str]:  # noqa: ANN001
     return out
 
 
+def has_calibration(ds, di: int | None = None) -> bool:  # noqa: ANN001
+    """Whether the results hold recalibrated scores (of dataset ``di``, or any)."""
+    if "coverage_cal" not in ds:
+        return False
+    v = ds["coverage_cal"].values
+    return bool(np.isfinite(v if di is None else v[:, di]).any())
+
+
+def calibration_columns(ds) -> list[Column]:  # noqa: ANN001
+    """Raw beside calibrated scores, and the fitted spread factor.
+
+    Coverage at 90 % (or the level nearest it), the calibration error, NLPD and
+    CRPS.
+    """
+    lv = min(_levels(ds), key=lambda x: abs(x - 0.9))
+    pct = f"{round(100 * lv)} %"
+    return [
+        Column("coverage", f"cov. {pct} raw", "nominal", "coverage", lv),
+        Column("coverage_cal", f"cov. {pct} cal.", "nominal", "coverage_cal", lv),
+        Column("coverage_cal_h", f"cov. {pct} cal./step", "nominal",
+               "coverage_cal_h", lv),
+        Column("calibration_error", "cal. err. raw", "lower", "calibration_error"),
+        Column("calibration_error_cal", "cal. err. cal.", "lower",
+               "calibration_error_cal"),
+        Column("calibration_error_cal_h", "cal. err. cal./step", "lower",
+               "calibration_error_cal_h"),
+        Column("nlpd", "NLPD raw", "lower", "nlpd"),
+        Column("nlpd_cal", "NLPD cal.", "lower", "nlpd_cal"),
+        Column("crps", "CRPS raw", "lower", "crps"),
+        Column("crps_cal", "CRPS cal.", "lower", "crps_cal"),
+        Column("spread_factor", "spread factor s", "none", "spread_factor"),
+    ]
+
+
+def calibration_table(ds, di: int) -> list[str]:  # noqa: ANN001
+    """Raw and recalibrated scores of dataset ``di`` (empty without calibration).
+
+    The spread factors were fitted on training data only (the suite's
+    ``calibration`` method) and applied unchanged to the test forecasts: *cal.*
+    scales every path's deviation from the path mean by one factor ``s``,
+    *cal./step* by a per-step factor ``s_h``.
+    """
+    if not has_calibration(ds, di):
+        return []
+    cols = calibration_columns(ds)
+    presets, keep, n_row, cells, bold = _table_rows(ds, di, cols)
+    keep = [i for i in keep if np.isfinite(ds["spread_factor"].values[i, di]).any()]
+    if not keep:
+        return []
+    method = _attr_json(ds, "calibration", {}) or {}
+    how = ""
+    if method.get("method") == "tail":
+        how = (f" (method `tail`: refitted on the first {1 - method['fraction']:g} "
+               f"of each training sequence, the last {method['fraction']:g} "
+               "free-simulated)")
+    elif method.get("method"):
+        how = f" (method `{method['method']}`)"
+    out = [
+        f"Calibration{how}: spread factors fitted on the training sequences only "
+        "and applied unchanged to these test forecasts (raw: as simulated; cal.: "
+        "one factor s; cal./step: a factor per step):",
+        "",
+        "| preset | n | " + " | ".join(c.label for c in cols) + " |",
+        "|---|---:|" + "---:|" * len(cols),
+    ]
+    for i in keep:
+        row = [f"**{cells[i, j]}**" if bold[i, j] else cells[i, j]
+               for j in range(len(cols))]
+        out.append(f"| {presets[i]} | {n_row[i]} | " + " | ".join(row) + " |")
+    return out
+
+
 def _problems(ds, di: int) -> list[str]:  # noqa: ANN001
     out = []
     for pi, p in enumerate(ds["preset"].values):
@@ -665,6 +737,9 @@ def render_markdown(  # noqa: ANN201
                     name = f"{presets[i]} †" if i in oracle else presets[i]
                     out.append(f"| {name} | {n_row[i]} | " + " | ".join(row) + " |")
                 out.append("")
+            calib = calibration_table(ds, di)
+            if calib:
+                out += [*calib, ""]
             plaus = plausibility_table(ds, di)
             if plaus:
                 out += [*plaus, ""]
@@ -709,6 +784,12 @@ def render_markdown(  # noqa: ANN201
             f"![Reliability: observed vs nominal coverage]({images}/reliability.png)",
             "",
         ]
+        if has_calibration(ds):
+            out += [
+                f"![Calibration: raw and recalibrated reliability, coverage "
+                f"against horizon]({images}/calibration.png)",
+                "",
+            ]
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -1000,10 +1081,85 @@ def write_plots(ds, folder: Path, summaries: dict | None = None) -> list[Path]: 
         paths.append(_finish(fig, folder / "reliability.png"))
         plt.close(fig)
 
+        if has_calibration(ds):
+            paths.append(_calibration_plot(ds, folder))
+
     for item in forecast_images(ds, summaries or {}):
         if item.file:
             paths.append(_draw_forecast(item, folder, summaries or {}))
     return paths
+
+
+def _seed_mean(ds, var: str) -> np.ndarray:  # noqa: ANN001
+    """``var`` averaged over the ok seeds: ``(preset, dataset, …)``."""
+    v = ds[var].values
+    ok = (ds["status"].values == "ok").reshape(ds["status"].shape + (1,) * (v.ndim - 3))
+    with np.errstate(all="ignore"):
+        return np.nanmean(np.where(ok, v, np.nan), axis=2)
+
+
+def _calibration_plot(ds, folder: Path) -> Path:  # noqa: ANN001
+    """``calibration.png``: raw (solid) and recalibrated (dashed) forecasts.
+
+    Per dataset, the reliability diagram with the single factor and, below it,
+    the 90 % coverage against horizon with the per-step factor; calibrated
+    presets only.
+    """
+    import matplotlib.pyplot as plt
+
+    suite = str(ds.attrs.get("suite", "suite"))
+    datasets = [str(d) for d in ds["dataset"].values]
+    presets = [str(p) for p in ds["preset"].values]
+    show = [k for k in range(len(datasets)) if has_calibration(ds, k)]
+    cols = max(1, min(len(show), 4))
+    rows = math.ceil(len(show) / cols)
+    # at least 10 inches wide: the title and the note must fit over one panel
+    fig, axes = plt.subplots(2 * rows, cols, figsize=(max(4 * cols, 10), 7.4 * rows
+                                                      + 1.2), squeeze=False)
+    lv = ds["level"].values
+    li = int(np.argmin(np.abs(lv - 0.9)))
+    raw, cal = _seed_mean(ds, "coverage"), _seed_mean(ds, "coverage_cal")
+    step_raw = _seed_mean(ds, "coverage_per_step")[..., li]
+    step_cal = _seed_mean(ds, "coverage_cal_h_per_step")[..., li]
+    h = ds["horizon"].values
+    drawn: set[int] = set()
+    for j in range(rows * cols):
+        r, c = 2 * (j // cols), j % cols
+        top, bottom = axes[r, c], axes[r + 1, c]
+        if j >= len(show):
+            top.set_visible(False)
+            bottom.set_visible(False)
+            continue
+        k = show[j]
+        top.plot([0, 1], [0, 1], color="grey", lw=0.8)
+        bottom.axhline(lv[li], color="grey", lw=0.8)
+        for pi in range(len(presets)):
+            if not np.isfinite(cal[pi, k]).any():
+                continue
+            st = preset_style(pi, len(presets))
+            top.plot(lv, raw[pi, k], marker="o", lw=1, **st)
+            top.plot(lv, cal[pi, k], marker="s", lw=1, **{**st, "linestyle": "--"})
+            w = max(1, int(np.isfinite(step_raw[pi, k]).sum()) // 40)
+            bottom.plot(h, _smooth(step_raw[pi, k], w), lw=1, **st)
+            bottom.plot(h, _smooth(step_cal[pi, k], w), lw=1,
+                        **{**st, "linestyle": "--"})
+            drawn.add(pi)
+        top.set(title=f"{datasets[k]}: reliability", xlabel="nominal coverage",
+                ylabel="observed coverage", xlim=(0, 1.02), ylim=(0, 1.02))
+        bottom.set(title=f"{datasets[k]}: {round(100 * lv[li])} % coverage by step",
+                   xlabel="steps after the seed window", ylabel="observed coverage",
+                   ylim=(0, 1.02))
+    _suptitle(fig, f"suite {suite}: calibration on the test sequences, raw and "
+                   "recalibrated")
+    _figure_legend(
+        fig, presets, drawn,
+        "solid: raw forecasts; dashed: spread rescaled by the factors fitted on "
+        "training data\n(top: one factor s; bottom: a factor per step); grey: "
+        "nominal; mean over test sequences and seeds",
+    )
+    path = _finish(fig, folder / "calibration.png")
+    plt.close(fig)
+    return path
 
 
 @dataclass(frozen=True)

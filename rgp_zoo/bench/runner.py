@@ -629,6 +629,9 @@ def run_suite(
                 },
                 num_paths=suite.num_paths,
             )
+            cal = suite.calibration_settings
+            if cal is not None:  # only then: older results keep their attributes
+                attrs["calibration"] = {"method": cal.method, "fraction": cal.fraction}
             if suite.preset_seeds:
                 attrs["preset_seeds"] = {
                     p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)
