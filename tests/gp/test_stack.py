@@ -194,7 +194,7 @@ def test_padding_is_inert(family, hyper):
     Y = jnp.asarray(rng.normal(size=(3, LAYOUT.d_out, N)))
     params = {k: jnp.asarray(v) for k, v in stack_layer_params(
         _layer_params(rng, family, hyper), "s/f", LAYOUT).items()}
-    loss = _stack_elbo(cfg, X, Y)
+    loss = jax.jit(_stack_elbo(cfg, X, Y))  # one compile, not op-by-op dispatch
     views = unstack_layer_params(params, "s/f", LAYOUT)
     padded = {}  # True where an entry is padding
     for k, v in params.items():
@@ -212,7 +212,7 @@ def test_padding_is_inert(family, hyper):
     if "s/f/q_scale_tril" in moved:
         moved["s/f/q_scale_tril"] = jnp.tril(moved["s/f/q_scale_tril"])
     np.testing.assert_array_equal(loss(moved), loss(params))
-    grads = jax.grad(loss)(params)
+    grads = jax.jit(jax.grad(loss))(params)
     for k, g in grads.items():
         np.testing.assert_array_equal(np.asarray(g)[padded[k]], 0.0, err_msg=k)
         assert np.any(np.asarray(g)[~padded[k]] != 0.0), k

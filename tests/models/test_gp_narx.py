@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from jitted import elbo_loss
 
 from rgp_zoo.data import WindowError, toy
 from rgp_zoo.gp.layer import SparseGPConfig
@@ -61,11 +62,12 @@ def test_minibatch_elbo_is_scaled_to_the_full_data():
     fitted = arch.fit(train, cfg, TrainConfig(stages=(Stage(steps=5, learning_rate=0.01),)))
     params = {k: np.asarray(v) for k, v in fitted.params.items()}
     loss = TraceMeanField_ELBO()
-    full = loss.loss(jax.random.PRNGKey(0), params, arch.model, arch.guide, data,
-                     config=cfg, n_total=n)
+    key = jax.random.PRNGKey(0)
+    full = elbo_loss(loss, key, params, arch.model, arch.guide, data, config=cfg,
+                     n_total=n)
     # average over a partition of the windows into 4 minibatches
     parts = np.array_split(np.arange(n), 4)
-    kl_free = [loss.loss(jax.random.PRNGKey(0), params, arch.model, arch.guide,
+    kl_free = [elbo_loss(loss, key, params, arch.model, arch.guide,
                          {k: v[p] for k, v in data.items()}, config=cfg, n_total=n)
                for p in parts]
     # each minibatch loss = KL + (n/B)·ELL_B; with equal B the mean equals the full
@@ -73,6 +75,7 @@ def test_minibatch_elbo_is_scaled_to_the_full_data():
     np.testing.assert_allclose(np.mean(kl_free), float(full), rtol=1e-10)
 
 
+@pytest.mark.slow  # known answer: a 300-step fit, compiled for this test alone
 def test_controls_drive_the_rollout():
     arch = get_architecture("gp_narx")
     train, test = toy.toy_control(0, n_train=2, n_test=1, length=100)

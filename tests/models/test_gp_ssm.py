@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jitted import elbo_loss
 from numpyro import handlers
 from numpyro.infer import TraceMeanField_ELBO
 
@@ -25,6 +26,7 @@ def kink(x: np.ndarray) -> np.ndarray:
     return 0.8 + (x + 0.2) * (1.0 - 5.0 / (1.0 + np.exp(-2.0 * x)))
 
 
+@pytest.mark.slow  # known answer: a 600-step fit, compiled for this test alone
 def test_recovers_the_kink_transition():
     rng = np.random.default_rng(0)
     x = np.zeros(200)
@@ -65,6 +67,7 @@ def test_recovers_the_kink_transition():
     assert mse < 0.1, mse
 
 
+@pytest.mark.slow  # known answer: an 800-step fit, compiled for this test alone
 def test_free_simulation_tracks_a_linear_system():
     rng = np.random.default_rng(0)
 
@@ -117,8 +120,9 @@ def test_elbo_terms_have_readable_names():
     params = {
         k: s["value"] for tr in (m, g) for k, s in tr.items() if s["type"] == "param"
     }
-    terms = TraceMeanField_ELBO(sum_sites=False).loss(
-        jax.random.PRNGKey(0), params, ARCH.model, ARCH.guide, data, **kw
+    terms = elbo_loss(
+        TraceMeanField_ELBO(sum_sites=False), jax.random.PRNGKey(0), params,
+        ARCH.model, ARCH.guide, data, **kw
     )
     assert set(terms) == {"y", "f/u", "x0", "x_noise"}
     assert float(terms["x_noise"]) == 0.0  # q(ε) = p(ε): the trajectory is the prior's

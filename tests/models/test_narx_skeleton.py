@@ -7,6 +7,7 @@ import dataclasses
 import jax
 import numpy as np
 import pytest
+from jitted import elbo_loss
 from numpyro.infer import TraceMeanField_ELBO
 
 from rgp_zoo.data import toy
@@ -213,8 +214,10 @@ def test_single_joint_reduces_to_gp_narx(coupling, estimator):
     n = ndata["Y"].shape[0]
     elbo = TraceMeanField_ELBO()
     key = jax.random.PRNGKey(3)
-    ref = elbo.loss(key, params, NARX.model, NARX.guide, ndata, config=ncfg, n_total=n)
-    got = elbo.loss(key, mine, ARCH.model, ARCH.guide, data, config=cfg, n_total=n)
+    ref = elbo_loss(elbo, key, params, NARX.model, NARX.guide, ndata, config=ncfg,
+                    n_total=n)
+    got = elbo_loss(elbo, key, mine, ARCH.model, ARCH.guide, data, config=cfg,
+                    n_total=n)
     np.testing.assert_allclose(float(got), float(ref), rtol=1e-12)
     # and init_params is GP-NARX's, stacked
     init, ninit = ARCH.init_params(data, cfg, 4), NARX.init_params(ndata, ncfg, 4)
@@ -231,8 +234,8 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
     n = ARCH.joint_windows(data, 0)[0].shape[0]
     elbo = TraceMeanField_ELBO()
     key = jax.random.PRNGKey(0)
-    total = elbo.loss(
-        key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg, n_total=n
+    total = elbo_loss(
+        elbo, key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg, n_total=n
     )
     ncfg = NARX.Config(lag_y=2, lag_u=3, gp=cfg.gp)
     st = ARCH.structure(train[0].y_names, cfg)
@@ -243,8 +246,9 @@ def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
         X, Y = ARCH.joint_windows(data, j)
         batch = {"X": X, "Y": Y}
         parts += float(
-            elbo.loss(
-                key, params, NARX.model, NARX.guide, batch, config=ncfg, n_total=n
+            elbo_loss(
+                elbo, key, params, NARX.model, NARX.guide, batch, config=ncfg,
+                n_total=n
             )
         )
     np.testing.assert_allclose(float(total), parts, rtol=1e-12)  # analytic: exact
@@ -280,8 +284,8 @@ def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(
     n = ARCH.joint_windows(data, 0)[0].shape[0]
     key = jax.random.PRNGKey(0)
     elbo = TraceMeanField_ELBO()
-    total = elbo.loss(key, fitted.params, ARCH.model, ARCH.guide, data, config=cfg,
-                      n_total=n)
+    total = elbo_loss(elbo, key, fitted.params, ARCH.model, ARCH.guide, data,
+                      config=cfg, n_total=n)
     ncfg = NARX.Config(lag_y=2, lag_u=0, gp=gp)
     joints = ARCH.joint_params(fitted.params, ARCH.structure(names, cfg), cfg, 0)
     parts = 0.0
@@ -289,7 +293,7 @@ def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(
         params = joints[joint]
         X, Y = ARCH.joint_windows(data, j)
         batch = {"X": X, "Y": Y}
-        parts += float(elbo.loss(key, params, NARX.model, NARX.guide, batch,
+        parts += float(elbo_loss(elbo, key, params, NARX.model, NARX.guide, batch,
                                  config=ncfg, n_total=n))
     if estimator == "analytic":
         np.testing.assert_allclose(float(total), parts, rtol=1e-12)
@@ -442,6 +446,7 @@ def test_prediction_refuses_other_channels(fitted_v1_v2, toy_data):
 # ----------------------------------------------------------------------------------
 # real data
 # ----------------------------------------------------------------------------------
+@pytest.mark.slow  # a fit on the real CMU walks
 @pytest.mark.data
 @pytest.mark.timeout(240)
 def test_cmu_walk_smoke(shared_data):

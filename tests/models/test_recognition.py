@@ -138,11 +138,16 @@ def test_recurrence_reverse_pass_equals_autodiff(hidden, L):
     """The hand-written reverse pass equals JAX's autodiff of the same scan."""
     params, inputs, d_window, d_h = _recurrence_loss_inputs(hidden, L)
     args = (params, inputs, d_window, d_h)
-    mine = jax.grad(_recurrence_loss, argnums=(0, 1))(*args, autodiff_reference=False)
-    ref = jax.grad(_recurrence_loss, argnums=(0, 1))(*args, autodiff_reference=True)
+    # under jit: one compile per program instead of op-by-op dispatch
+    static = ("d_window", "d_h", "autodiff_reference")
+    loss = jax.jit(_recurrence_loss, static_argnums=(2, 3), static_argnames=static)
+    grad = jax.jit(jax.grad(_recurrence_loss, argnums=(0, 1)), static_argnums=(2, 3),
+                   static_argnames=static)
+    mine = grad(*args, autodiff_reference=False)
+    ref = grad(*args, autodiff_reference=True)
     np.testing.assert_allclose(
-        _recurrence_loss(*args, autodiff_reference=False),
-        _recurrence_loss(*args, autodiff_reference=True), rtol=1e-12)
+        loss(*args, autodiff_reference=False),
+        loss(*args, autodiff_reference=True), rtol=1e-12)
     for got, want in zip(jax.tree.leaves(mine), jax.tree.leaves(ref)):
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
 
@@ -152,7 +157,8 @@ def test_recurrence_reverse_pass_against_finite_differences():
 
     params, inputs, d_window, d_h = _recurrence_loss_inputs((5, 4), 2)
     check_grads(
-        lambda p, x: _recurrence_loss(p, x, d_window, d_h, autodiff_reference=False),
+        jax.jit(lambda p, x: _recurrence_loss(p, x, d_window, d_h,
+                                              autodiff_reference=False)),
         (params, inputs), order=1, modes=["rev"], eps=1e-6, atol=1e-6, rtol=1e-6)
 
 
@@ -232,9 +238,11 @@ def _gru_case(lengths=(9, 6, 2), T=9, F=5, H=4):
 def test_backward_gru_equals_flax_rnn_on_real_steps_and_in_its_gradient():
     module, params, x, mask, lengths, w = _gru_case()
 
+    @jax.jit  # one compile per loss instead of op-by-op dispatch
     def flax_loss(p):  # noqa: ANN001, ANN202
         return jnp.sum(w * module.apply({"params": p}, x, lengths) ** 3)
 
+    @jax.jit
     def our_loss(p):  # noqa: ANN001, ANN202
         return jnp.sum(w * backward_gru(p, x, mask) ** 3)
 
@@ -246,8 +254,8 @@ def test_backward_gru_equals_flax_rnn_on_real_steps_and_in_its_gradient():
                                rtol=1e-12, atol=1e-14)
     np.testing.assert_array_equal(np.where(real, 0.0, ours), 0.0)  # padding: state 0
     # the hand-written reverse pass against autodiff of flax's cell
-    for a, b in zip(jax.tree.leaves(jax.grad(our_loss)(params)),
-                    jax.tree.leaves(jax.grad(flax_loss)(params)), strict=True):
+    for a, b in zip(jax.tree.leaves(jax.jit(jax.grad(our_loss))(params)),
+                    jax.tree.leaves(jax.jit(jax.grad(flax_loss))(params)), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-13)
     from jax.test_util import check_grads
 
