@@ -43,6 +43,7 @@ def _assert_same_results(a: Path, b: Path) -> None:
             assert (va == vb).all(), name
 
 
+@pytest.mark.slow  # a process pool: workers import JAX and compile afresh
 @pytest.mark.timeout(120)
 def test_process_pool_equals_local(tiny, tmp_path, doubles) -> None:  # noqa: ANN001
     suite, pdir = tiny

@@ -66,6 +66,7 @@ def test_committed_results_need_a_clean_tree(repo: Path) -> None:
     check_clean_output(committed, root=repo)
 
 
+@pytest.mark.slow  # CLI runs in subprocesses on a cloned repository
 @pytest.mark.timeout(240)
 def test_the_cli_refuses_a_dirty_tree_for_benchmarks_results(
     repo: Path, tmp_path: Path

@@ -180,6 +180,7 @@ def test_incompatible_results_folder_is_refused(tiny, tmp_path, doubles) -> None
         read_results(tmp_path / "old.nc")
 
 
+@pytest.mark.slow  # two CLI runs of a 12-task sweep in subprocesses
 @pytest.mark.timeout(180)
 def test_sigkill_mid_sweep_loses_and_recomputes_nothing(tmp_path) -> None:  # noqa: ANN001
     pdir = tmp_path / "presets"

@@ -20,6 +20,7 @@ def _python_blocks(path: Path) -> list[str]:
 EXAMPLES = [(p, i, code) for p in PAGES for i, code in enumerate(_python_blocks(p))]
 
 
+@pytest.mark.slow  # the whole site, built in a subprocess
 @pytest.mark.timeout(600)
 def test_sphinx_build_has_no_warnings(tmp_path):
     pytest.importorskip("sphinx")

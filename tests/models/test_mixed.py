@@ -38,6 +38,7 @@ def two_speed_model():
     return get_architecture("mixed").fit(train, cfg, tc, seed=0)
 
 
+@pytest.mark.slow  # known answer on the 800-step two_speed_model fit
 def test_class_selects_the_dynamics(two_speed_model):
     """Seeded with the same window, the class control picks the period: each
     class's frequency lies within 0.02 cycles/step of its own (0.05 and 0.1, 0.05
@@ -55,6 +56,7 @@ def test_class_selects_the_dynamics(two_speed_model):
     assert freqs["fast"] - freqs["slow"] > 0.025, freqs
 
 
+@pytest.mark.slow  # on the 800-step two_speed_model fit
 def test_transition_is_controllable(two_speed_model):
     seed = _osc(20, 120, 1.0, "slow", "seed")
     pred, weights = synthesise_transition(
@@ -69,6 +71,7 @@ def test_transition_is_controllable(two_speed_model):
     assert controllability(f_after, 0.05, 0.1) > 0.8
 
 
+@pytest.mark.slow  # on the 800-step two_speed_model fit
 def test_transition_rescaling_uses_class_statistics(two_speed_model):
     seed = _osc(20, 60, 1.0, "slow", "seed")
     ref = SequenceBatch([

@@ -311,6 +311,7 @@ def test_config_errors(kw, match):
 # ------------------------------------------------------------ real data
 
 
+@pytest.mark.slow  # a CV-tuned fit on the real CMU walks
 @pytest.mark.data
 def test_ridge_ar_mocap_on_cmu_walk(shared_data):
     """The preset scored as the harness scores it (issue 20's strong baseline).
