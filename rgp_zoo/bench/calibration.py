@@ -83,7 +83,7 @@ __all__ = [
     "tail_split",
 ]
 
-CALIBRATION_METHODS: tuple[str, ...] = ("tail", "loo")
+CALIBRATION_METHODS: tuple[str, ...] = ("tail", "loo", "auto")
 DEFAULT_CALIBRATION_FRACTION = 0.3
 #: simulated frames a tail (and the head left to fit on) must hold beyond the
 #: seed window
@@ -103,9 +103,12 @@ class CalibrationSettings:
     """How a task is recalibrated (the suite's ``calibration`` keys).
 
     Attributes:
-        method: ``"tail"`` or ``"loo"`` (see the module docstring).
-        fraction: the tail's share of each training sequence (``"tail"`` only),
-            in ``(0, 1)``.
+        method: ``"tail"``, ``"loo"`` (see the module docstring) or ``"auto"``:
+            ``"loo"`` for training splits of at least two sequences, ``"tail"``
+            for a single record (system identification); the method used is
+            in each record's ``calibration``.
+        fraction: the tail's share of each training sequence (``"tail"`` and
+            ``"auto"``), in ``(0, 1)``.
     """
 
     method: str = "tail"
@@ -126,9 +129,15 @@ class CalibrationSettings:
     def identity(self) -> dict[str, Any]:
         """What a task's result depends on (its hash): the fraction for tails."""
         out: dict[str, Any] = {"calibration": self.method}
-        if self.method == "tail":
+        if self.method in ("tail", "auto"):
             out["calibration_fraction"] = float(self.fraction)
         return out
+
+    def resolved(self, train: SequenceBatch) -> str:
+        """The method used on ``train``: ``"auto"`` resolved by its size."""
+        if self.method != "auto":
+            return self.method
+        return "loo" if len(train) >= 2 else "tail"
 
 
 def tail_split(
@@ -177,7 +186,7 @@ def calibration_folds(
         CalibrationError: no tail is long enough (``"tail"``), fewer than two
             training sequences or none longer than the seed (``"loo"``).
     """
-    if settings.method == "tail":
+    if settings.resolved(train) == "tail":
         heads, tails, whole = tail_split(train, settings.fraction, seed_length)
         return [(SequenceBatch([*heads, *whole]), SequenceBatch(tails))]
     seqs = list(train)
@@ -214,6 +223,7 @@ class Calibration:
         bins: :func:`~rgp_zoo.metrics.recalibration.fit_horizon_spread_factors`'s
             ``info``.
         seconds: wall time of the calibration fits and simulations.
+        method: the method used (``settings.method`` with ``"auto"`` resolved).
     """
 
     settings: CalibrationSettings
@@ -225,6 +235,7 @@ class Calibration:
     coverage_h: list[float]
     bins: dict[str, list[float]] = field(default_factory=dict)
     seconds: float = 0.0
+    method: str = ""
 
     def factors_for(self, horizon: int) -> np.ndarray:
         """``s_h`` for steps ``0 … horizon − 1`` (the last one held beyond)."""
@@ -235,6 +246,7 @@ class Calibration:
         """JSON-ready description for the task record."""
         return {
             **self.settings.identity(),
+            "method": self.method or self.settings.method,
             "spread_factor": self.spread_factor,
             "sequences": list(self.sequences),
             "coverage_raw": list(self.coverage_raw),
@@ -347,6 +359,7 @@ def fit_calibration(
         coverage_h=cov_h,
         bins=bins,
         seconds=time.perf_counter() - t0,
+        method=settings.resolved(train),
     )
 
 

@@ -97,16 +97,16 @@ class LocalExecutor:
 
 
 def worker_thread_flags(threads: int) -> str:
-    """``XLA_FLAGS`` options that hold XLA's CPU thread pools to ``threads``.
+    """``XLA_FLAGS`` options that hold XLA's CPU kernels to ``threads``.
 
-    XLA sizes its intra-op pool to every core of the machine; ``jobs`` workers
-    on ``jobs`` cores then run ``jobs²`` compute threads that preempt each other.
-    With one thread the Eigen pool is switched off altogether.
+    XLA's Eigen pool spans every core of the machine; ``jobs`` workers on
+    ``jobs`` cores then run ``jobs²`` compute threads that preempt each other.
+    XLA (jaxlib 0.10) has one switch for it: one thread switches the Eigen pool
+    off (``--xla_cpu_multi_thread_eigen=false``); for more than one thread there
+    is no count to set (an unknown ``XLA_FLAGS`` option aborts the process), so
+    the flags are empty and only the BLAS variables apply.
     """
-    flags = [f"--intra_op_parallelism_threads={threads}"]
-    if threads == 1:
-        flags.insert(0, "--xla_cpu_multi_thread_eigen=false")
-    return " ".join(flags)
+    return "--xla_cpu_multi_thread_eigen=false" if threads == 1 else ""
 
 
 def threads_per_worker(jobs: int, cores: int | None = None) -> int:

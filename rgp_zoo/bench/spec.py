@@ -604,11 +604,11 @@ def _check_calibration(path, text, data: dict[str, Any]) -> None:  # noqa: ANN00
             f"{method!r}"
         )
     if "calibration_fraction" in data:
-        if method != "tail":
+        if method not in ("tail", "auto"):
             raise SpecError(
                 f"{where(path, text, 'calibration_fraction')}: "
-                "calibration_fraction applies to calibration = 'tail' only, but "
-                f"calibration is {method!r}"
+                "calibration_fraction applies to calibration = 'tail' or 'auto' "
+                f"only, but calibration is {method!r}"
             )
         try:
             CalibrationSettings(method, data["calibration_fraction"])

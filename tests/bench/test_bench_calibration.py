@@ -75,6 +75,18 @@ def test_loo_needs_two_training_sequences() -> None:
         calibration_folds(_batch(200), CalibrationSettings("loo"), L)
 
 
+def test_auto_leaves_one_out_with_several_sequences_else_uses_a_tail() -> None:
+    auto = CalibrationSettings("auto", 0.3)
+    several, single = _batch(50, 60, 70), _batch(200)
+    assert auto.resolved(several) == "loo" and auto.resolved(single) == "tail"
+    assert [b[0].name for _, b in calibration_folds(several, auto, L)] == [
+        "s0", "s1", "s2"
+    ]
+    ((fit_on, tails),) = calibration_folds(single, auto, L)
+    assert [s.T for s in fit_on] == [140] and [s.T for s in tails] == [60]
+    assert auto.identity() == {"calibration": "auto", "calibration_fraction": 0.3}
+
+
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(CalibrationError, match="one of"):
         CalibrationSettings("conformal")
@@ -105,8 +117,8 @@ def test_suite_without_calibration_keeps_its_hash_and_evaluation() -> None:
     ("extra", "match"),
     [
         ({"calibration": "conformal"}, "calibration must be one of"),
-        ({"calibration": "loo", "calibration_fraction": 0.3}, "'tail' only"),
-        ({"calibration_fraction": 0.3}, "'tail' only"),
+        ({"calibration": "loo", "calibration_fraction": 0.3}, "'tail' or 'auto' only"),
+        ({"calibration_fraction": 0.3}, "'tail' or 'auto' only"),
         ({"calibration": "tail", "calibration_fraction": 1.5}, r"\(0, 1\)"),
     ],
 )

@@ -25,24 +25,35 @@ def test_cores_are_shared_evenly() -> None:
 
 
 def test_one_thread_switches_the_eigen_pool_off() -> None:
-    assert worker_thread_flags(1).split() == [
-        "--xla_cpu_multi_thread_eigen=false",
-        "--intra_op_parallelism_threads=1",
-    ]
-    assert worker_thread_flags(4) == "--intra_op_parallelism_threads=4"
+    assert worker_thread_flags(1) == "--xla_cpu_multi_thread_eigen=false"
+    assert worker_thread_flags(4) == ""  # XLA has no count: nothing to pass
+
+
+def test_the_flags_are_ones_xla_accepts() -> None:
+    # an option XLA does not know aborts the process at its first computation
+    import subprocess
+    import sys
+
+    env = {**__import__("os").environ, "XLA_FLAGS": worker_thread_flags(1),
+           "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "import jax.numpy as j; print(float(j.ones(3).sum()))"],
+        env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "3.0"
 
 
 def test_user_settings_win(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("XLA_FLAGS", "--intra_op_parallelism_threads=2 --foo=1")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true --foo=1")
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     executors._limit_threads(1)
     import os
 
     flags = os.environ["XLA_FLAGS"].split()
-    assert "--intra_op_parallelism_threads=2" in flags and "--foo=1" in flags
-    assert "--intra_op_parallelism_threads=1" not in flags
-    assert "--xla_cpu_multi_thread_eigen=false" in flags
+    assert "--xla_cpu_multi_thread_eigen=true" in flags and "--foo=1" in flags
+    assert "--xla_cpu_multi_thread_eigen=false" not in flags
     assert os.environ["OPENBLAS_NUM_THREADS"] == "3"
     assert os.environ["OMP_NUM_THREADS"] == "1"
 
@@ -65,4 +76,4 @@ def test_a_spawned_worker_sees_its_limit(monkeypatch: pytest.MonkeyPatch) -> Non
         flags = parent.recv().split()
     finally:
         proc.join(10)
-    assert "--intra_op_parallelism_threads=1" in flags
+    assert "--xla_cpu_multi_thread_eigen=false" in flags
