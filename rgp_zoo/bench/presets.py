@@ -58,7 +58,7 @@ from typing import Any
 
 from rgp_zoo.bench._toml import read_toml, where
 from rgp_zoo.bench.errors import PresetError, UnknownPresetError
-from rgp_zoo.infer.config import Stage, TrainConfig
+from rgp_zoo.infer.config import Convergence, Stage, TrainConfig
 
 __all__ = [
     "NORMALISATIONS",
@@ -139,12 +139,24 @@ class Budget:
         max_steps: then cap the total, shrinking stages proportionally.
         batch_size: replace the preset's batch size (0 = full batch).
         num_particles: replace the preset's ELBO particles.
+        convergence: end every SVI stage early once its ELBO plateaus, one rule
+            for every preset (:class:`~rgp_zoo.infer.config.Convergence`'s
+            fields: ``window``, ``min_gain``, ``min_steps``); ``None``: each
+            preset's own (the fixed schedule unless it sets one).
     """
+
+    def identity(self) -> dict[str, Any]:
+        """What a suite's hash holds of the budget (late fields only when set)."""
+        out = dataclasses.asdict(self)
+        if out["convergence"] is None:
+            del out["convergence"]
+        return out
 
     steps_factor: float = 1.0
     max_steps: int | None = None
     batch_size: int | None = None
     num_particles: int | None = None
+    convergence: dict[str, Any] | None = None
 
     def apply(self, train: TrainConfig) -> TrainConfig:
         """``train`` with this budget applied."""
@@ -164,6 +176,8 @@ class Budget:
             changes["batch_size"] = self.batch_size or None
         if self.num_particles is not None:
             changes["num_particles"] = self.num_particles
+        if self.convergence is not None:
+            changes["convergence"] = Convergence(**self.convergence)
         return dataclasses.replace(train, **changes)
 
 
@@ -214,10 +228,10 @@ class Preset:
 
     def resolved(self, architecture: Any, budget: Budget | None = None) -> dict:
         """JSON-ready resolved configuration: what :meth:`config_hash` hashes."""
-        from rgp_zoo.models.base import config_identity, config_to_dict
+        from rgp_zoo.models.base import config_identity
 
         train = budget.apply(self.train) if budget else self.train
-        train_dict = config_to_dict(train)
+        train_dict = config_identity(train)  # late fields only when set
         train_dict.pop("progress", None)
         return {
             "architecture": self.architecture,

@@ -341,7 +341,7 @@ class Suite:
             "horizon": self.horizon,
             "levels": list(self.levels),
             "data_seed": self.data_seed,
-            "budget": dataclasses.asdict(self.budget),
+            "budget": self.budget.identity(),
         }
         if self.lags is not None:  # only when set: old task hashes stay valid
             out["lags"] = self.lags
@@ -557,6 +557,16 @@ def parse_suite(
         budget = Budget(**train)
     except TypeError as exc:
         raise SpecError(f"{path}: [train]: {exc}") from None
+    if budget.convergence is not None:
+        from rgp_zoo.infer.config import ConfigError, Convergence
+
+        try:
+            Convergence(**budget.convergence)
+        except (TypeError, ConfigError) as exc:
+            raise SpecError(
+                f"{where(path, text, 'convergence', 'train')}: [train] convergence: "
+                f"{exc} (keys: window, min_gain, min_steps)"
+            ) from None
     if budget.steps_factor <= 0 or (
         budget.max_steps is not None and budget.max_steps < 1
     ):

@@ -10,9 +10,16 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 
-__all__ = ["ConfigError", "Stage", "TrainConfig"]
+__all__ = ["ConfigError", "Convergence", "IDENTITY_WHEN_SET", "Stage", "TrainConfig"]
+
+# field metadata: a field added after results were committed enters a config's
+# identity only when it differs from its default, so the results of configs that
+# leave it at the default keep their hash (their behaviour is unchanged);
+# rgp_zoo.models.base.config_identity reads it
+IDENTITY_WHEN_SET = "identity_when_set"
 
 
 class ConfigError(ValueError):
@@ -86,6 +93,56 @@ class Stage:
 
 
 @dataclass(frozen=True, kw_only=True)
+class Convergence:
+    """A stage ends early once its smoothed ELBO stops rising.
+
+    Checked every 50 steps (where :func:`~rgp_zoo.infer.fit.fit_svi` reads the
+    losses back anyway) once the stage has run ``max(2 window, min_steps)`` steps:
+    the stage ends when the mean ELBO per observation of its last ``window``
+    steps exceeds that of the ``window`` steps before by less than ``min_gain``.
+    The stage's ``steps`` stay its cap; the next stage starts where it would have
+    (same keys, minibatches and learning rates as the fixed schedule), so a fit
+    that never plateaus is identical to the fixed-budget fit. The steps run are
+    recorded (:attr:`~rgp_zoo.models.base.FittedModel.steps_run`).
+
+    Attributes:
+        window: steps averaged on each side of the comparison (>= 1).
+        min_gain: nats per observation (> 0).
+        min_steps: steps a stage always runs (>= 0).
+    """
+
+    window: int = 200
+    min_gain: float = 1e-3
+    min_steps: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "window", _positive_int(self.window, "window"))
+        object.__setattr__(
+            self, "min_gain", _positive_finite(self.min_gain, "min_gain")
+        )
+        m = self.min_steps
+        if isinstance(m, bool) or not isinstance(m, numbers.Integral) or m < 0:
+            raise ConfigError(
+                f"Convergence.min_steps must be an integer >= 0, got {_found(m)}"
+            )
+        object.__setattr__(self, "min_steps", int(m))
+
+    def first_check(self) -> int:
+        """Steps into a stage before the rule may end it."""
+        return max(2 * self.window, self.min_steps)
+
+    def plateaued(self, stage_elbos: SequenceABC[float]) -> bool:
+        """Whether a stage whose ELBO/obs so far is ``stage_elbos`` has plateaued."""
+        n, w = len(stage_elbos), self.window
+        if n < self.first_check():
+            return False
+        import numpy as np
+
+        v = np.asarray(stage_elbos[n - 2 * w:], dtype=float)
+        return bool(np.mean(v[w:]) - np.mean(v[:w]) < self.min_gain)
+
+
+@dataclass(frozen=True, kw_only=True)
 class TrainConfig:
     """How to train (not what to train).
 
@@ -97,6 +154,8 @@ class TrainConfig:
         clip_norm: global gradient-norm clip (``None``: no clipping).
         progress: show a progress bar.
         log_every: record the ELBO trace every this many steps (1 = every step).
+        convergence: end each stage early once its ELBO plateaus
+            (:class:`Convergence`); ``None``: the fixed schedule.
 
     Raises:
         ConfigError: no stage, a stage that is not a :class:`Stage`, or a count
@@ -112,6 +171,9 @@ class TrainConfig:
     clip_norm: float | None = 100.0
     progress: bool = False
     log_every: int = 1
+    convergence: Convergence | None = field(
+        default=None, metadata={IDENTITY_WHEN_SET: True}
+    )
 
     def __post_init__(self) -> None:
         stages = tuple(self.stages)
@@ -136,6 +198,15 @@ class TrainConfig:
         if self.clip_norm is not None:
             object.__setattr__(
                 self, "clip_norm", _positive_finite(self.clip_norm, "clip_norm")
+            )
+        if isinstance(self.convergence, dict):
+            object.__setattr__(self, "convergence", Convergence(**self.convergence))
+        if self.convergence is not None and not isinstance(
+            self.convergence, Convergence
+        ):
+            raise ConfigError(
+                f"TrainConfig.convergence must be a Convergence or None, got "
+                f"{_found(self.convergence)}"
             )
 
     @property

@@ -520,44 +520,61 @@ def fit_svi(
                               seed)
     # keys and indices live on the host: a step call slices nothing on the device
     step_keys = np.asarray(jax.random.split(key, total))
-    lrs, masks, stage_of = [], [], []
+    lrs, masks, stage_of, stage_end = [], [], [], []
     for i, stage in enumerate(train_config.stages):
         mask = setup.freeze_mask(stage.freeze)
         for _ in range(stage.steps):
             lrs.append(stage.learning_rate)
             masks.append(mask)
             stage_of.append(i)
+        stage_end.append(len(lrs))
+    rule = train_config.convergence
 
     bar = None
     if train_config.progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total, desc="SVI", leave=False)
+    # losses[k] is the loss of the k-th step run, whose schedule index is ran[k]
+    # (the two differ once the convergence rule has ended a stage early)
     losses: list[jax.Array] = []
+    ran: list[int] = []
+    elbos: list[float] = []  # host copies of -losses / n_obs, read at each check
     snapshot = (0, _copy_tree(state), _copy_tree(opt_state))
     check_every = 50
     compile_seconds = 0.0
     last_finite = float("nan")
-    for i in range(total):
-        t0 = time.perf_counter() if i == 0 else 0.0
+    stage_steps = [0] * len(train_config.stages)
+    i = 0
+    while i < total:
+        t0 = time.perf_counter() if not ran else 0.0
         state, opt_state, loss = step(
             state, opt_state, step_keys[i], data, schedule[i], lrs[i], masks[i], tfs
         )
         losses.append(loss)
-        if i == 0:
+        ran.append(i)
+        stage_steps[stage_of[i]] += 1
+        if len(ran) == 1:
             loss.block_until_ready()
             compile_seconds = time.perf_counter() - t0
-        if (i + 1) % check_every == 0 or i + 1 == total:
+        i += 1
+        if len(ran) % check_every == 0 or i == total:
             chunk = np.asarray(jnp.stack(losses[snapshot[0]:]))
             if not np.all(np.isfinite(chunk)):
                 _diagnose(snapshot, losses, setup, step_keys, schedule, lrs, masks,
-                          arch, config, last_finite)
-            last_finite = float(-chunk[-1] / n_obs)
-            if i + 1 < total:
-                snapshot = (i + 1, _copy_tree(state), _copy_tree(opt_state))
+                          arch, config, last_finite, ran)
+            elbos.extend(float(-v / n_obs) for v in chunk)
+            last_finite = elbos[-1]
+            if rule is not None and i < total:
+                st = stage_of[i - 1]
+                if rule.plateaued(elbos[len(elbos) - stage_steps[st]:]):
+                    i = stage_end[st]  # the rest of this stage is not run
+            if i < total:
+                snapshot = (len(ran), _copy_tree(state), _copy_tree(opt_state))
             if callback is not None:
-                for j, v in enumerate(chunk):
-                    callback(i + 1 - len(chunk) + j, float(-v / n_obs))
+                for j in range(len(chunk)):
+                    k = len(elbos) - len(chunk) + j
+                    callback(ran[k], elbos[k])
             if bar is not None:
                 bar.update(len(chunk))
                 bar.set_postfix(elbo_per_obs=f"{last_finite:.4g}")
@@ -575,6 +592,7 @@ def fit_svi(
         fit_seconds=time.perf_counter() - t_start,
         compile_seconds=compile_seconds,
         train_signature=train_signature(train),
+        steps_run=tuple(stage_steps),
     )
 
 
@@ -582,6 +600,7 @@ def _diagnose(
     snapshot: tuple[int, Any, Any], losses: list[jax.Array], setup: SVISetup,
     step_keys: np.ndarray, schedule: np.ndarray, lrs: list[float],
     masks: list[Any], arch: Any, config: Any, last_finite: float,
+    ran: list[int] | None = None,
 ) -> None:
     """Raise :class:`DivergenceError` for the first non-finite loss.
 
@@ -598,14 +617,17 @@ def _diagnose(
     """
     start, up, opt_state = snapshot
     tail = np.asarray(jnp.stack(losses[start:]))
-    bad = int(start + np.flatnonzero(~np.isfinite(tail))[0])
-    finite = float(-tail[bad - start - 1] / setup.n_obs) if bad > start else last_finite
+    pos = int(start + np.flatnonzero(~np.isfinite(tail))[0])
+    finite = float(-tail[pos - start - 1] / setup.n_obs) if pos > start else last_finite
+    # schedule indices of the steps run (they skip what the convergence rule cut)
+    ran = list(range(len(losses))) if ran is None else ran
+    replay, bad = ran[start:pos], ran[pos]
     bad_params: list[str] = []
     bad_terms: list[str] = []
     bad_grads: list[str] = []
     notes: list[str] = []
     try:
-        for i in range(start, bad):
+        for i in replay:
             up, opt_state, _ = setup.step(
                 up, opt_state, step_keys[i], setup.data, schedule[i], lrs[i],
                 masks[i], setup.transforms,

@@ -33,7 +33,7 @@ import numpy as np
 
 from rgp_zoo.data.errors import DataValidationError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.infer.config import ConfigError, TrainConfig
+from rgp_zoo.infer.config import IDENTITY_WHEN_SET, ConfigError, TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 
 __all__ = [
@@ -256,10 +256,9 @@ def config_to_dict(config: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(config), default=list))
 
 
-# field metadata: a field added after results were committed enters a config's
-# identity only when it differs from its default, so the results of configs that
-# leave it at the default keep their hash (their behaviour is unchanged)
-IDENTITY_WHEN_SET = "identity_when_set"
+# IDENTITY_WHEN_SET (field metadata, defined beside TrainConfig at the bottom of
+# the import graph): a field added after results were committed enters a config's
+# identity only when it differs from its default
 
 
 def config_identity(config: Any) -> dict[str, Any]:
@@ -336,6 +335,9 @@ class FittedModel:
         train_signature: what the model was trained on (:func:`train_signature`:
             ``D_y``, ``D_u``, channel names, lengths, labels), recorded by ``fit``;
             empty when unknown (a model loaded from an older checkpoint).
+        steps_run: SVI steps run per stage (fewer than the stage's ``steps``
+            where :class:`~rgp_zoo.infer.config.Convergence` ended it);
+            ``None`` for closed-form models.
     """
 
     architecture: str
@@ -347,6 +349,7 @@ class FittedModel:
     compile_seconds: float = 0.0
     extras: dict[str, np.ndarray] = field(default_factory=dict)
     train_signature: dict[str, Any] = field(default_factory=dict)
+    steps_run: tuple[int, ...] | None = None
 
     @property
     def final_elbo_per_obs(self) -> float:
