@@ -858,15 +858,20 @@ def _figure_legend(fig, presets: list[str], drawn: set[int], note: str = "") -> 
         for i, p in enumerate(presets)
         if i in drawn
     ]
+    # as many columns as the figure is wide (about 1.5 in a label), at most 8
+    width = fig.get_size_inches()[0]
+    ncol = max(1, min(len(handles), 8, int(width // 1.5)))
     if handles:
         fig.legend(
             handles=handles,
             loc="upper center",
             bbox_to_anchor=(0.5, 0.95),
-            ncol=len(handles) if len(handles) <= 8 else 4,
+            ncol=ncol,
             fontsize="small",
             frameon=False,
         )
+        # the panels start below the legend's rows (read by _finish)
+        fig._rgp_top_inches = 0.4 + 0.22 * math.ceil(len(handles) / ncol)
     if note:
         fig.text(0.5, 0.005, note, ha="center", va="bottom", fontsize="x-small")
 
@@ -876,9 +881,10 @@ def _suptitle(fig, text: str) -> None:  # noqa: ANN001
 
 
 def _finish(fig, path: Path) -> Path:  # noqa: ANN001
-    """Lay out below the title and legend (0.6 in) and above the note (0.4 in)."""
+    """Lay out below the title and legend (their rows) and above the note (0.4 in)."""
     h = fig.get_size_inches()[1]
-    fig.tight_layout(rect=(0, 0.4 / h, 1, 1 - 0.6 / h))
+    top = max(0.6, getattr(fig, "_rgp_top_inches", 0.6))
+    fig.tight_layout(rect=(0, 0.4 / h, 1, 1 - top / h))
     fig.set_dpi(90)
     return _save_png(fig, path)
 
@@ -898,10 +904,11 @@ def _smooth(y: np.ndarray, w: int) -> np.ndarray:
 
 
 def _save_png(fig_or_array, path: Path) -> Path:  # noqa: ANN001
-    """Save a figure or RGB array as a 64-colour PNG (a third of the bytes).
+    """Save a figure or RGB array as a 128-colour PNG (a third of the bytes).
 
-    Line plots use a handful of colours, so the palette loses nothing visible;
-    the committed docs stay small.
+    The palette is median-cut over the image: with up to 20 preset colours and
+    their anti-aliased edges, 128 entries keep every line's hue (64 merged the
+    greens and purples of ``tab20`` into greys); the committed docs stay small.
     """
     from PIL import Image
 
@@ -910,7 +917,9 @@ def _save_png(fig_or_array, path: Path) -> Path:  # noqa: ANN001
     else:
         fig_or_array.canvas.draw()
         img = Image.fromarray(np.asarray(fig_or_array.canvas.buffer_rgba())[..., :3])
-    img.quantize(colors=64).save(path, optimize=True)
+    img.quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(
+        path, optimize=True
+    )
     return path
 
 

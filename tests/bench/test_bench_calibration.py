@@ -318,6 +318,7 @@ def test_old_and_calibrated_records_merge(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------- a real model
+@pytest.mark.slow  # a real SVI fit and its calibration refit, compiled for this test
 def test_real_gp_narx_on_the_sine_calibrates_end_to_end(tmp_path: Path) -> None:
     pytest.importorskip("numpyro")
     suite = write_suite(

@@ -102,6 +102,7 @@ def test_local_watchdog_stops_a_hung_process(tmp_path) -> None:  # noqa: ANN001
     assert '"status": "failed"' in rec and "TaskTimeoutError" in rec
 
 
+@pytest.mark.slow  # starts a Dask LocalCluster
 @pytest.mark.timeout(180)
 def test_dask_local_cluster_equals_local(tiny, tmp_path, doubles) -> None:  # noqa: ANN001
     pytest.importorskip("distributed")

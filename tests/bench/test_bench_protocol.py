@@ -70,6 +70,7 @@ def test_per_sequence_thesis_score_uses_each_test_sequences_own_statistics(
     assert thesis != pytest.approx(honest)
 
 
+@pytest.mark.slow  # real baselines fitted and simulated end to end
 def test_real_baselines_run_through_the_harness(tmp_path) -> None:  # noqa: ANN001
     regs = Registries()
     if not {"zero_velocity", "linear_ar"} <= set(regs.list_architectures()):

@@ -155,6 +155,7 @@ def test_index_lists_every_generated_page(fake: Path, tmp_path: Path) -> None:
     assert "notes" not in (docs / "index.md").read_text()
 
 
+@pytest.mark.slow  # a Sphinx build in a subprocess
 @pytest.mark.timeout(300)
 def test_generated_pages_build_under_sphinx_w(tiny, tmp_path, doubles) -> None:  # noqa: ANN001
     """Tables, bands, the index and its toctree make a warning-free Sphinx site."""

@@ -146,11 +146,13 @@ def test_failures_are_recorded_not_retried(tmp_path, doubles) -> None:  # noqa: 
 @pytest.mark.timeout(60)
 def test_wall_clock_limit_fails_the_task(tmp_path, doubles) -> None:  # noqa: ANN001
     pdir = tmp_path / "presets"
-    write_preset(pdir, "slow", config={"sleep_s": 5.0})
+    # the task would sleep a minute; stopped at its 0.5 s limit, the whole run
+    # (results written included) takes far less even on a loaded machine
+    write_preset(pdir, "slow", config={"sleep_s": 60.0})
     suite = write_suite(tmp_path, presets=("slow",), seeds=1)
     t0 = time.perf_counter()
     s = _run(suite, pdir, tmp_path / "out", doubles, timeout_override=0.5)
-    assert time.perf_counter() - t0 < 4
+    assert time.perf_counter() - t0 < 30
     assert s.ran[0]["status"] == "failed"
     assert "wall-clock limit of 0.5 s" in s.ran[0]["error"]
 

@@ -61,6 +61,7 @@ def _pages(site: Path) -> list[Path]:
     return sorted(p for p in site.rglob("*.html") if "_static" not in p.parts)
 
 
+@pytest.mark.slow  # builds the whole site
 @pytest.mark.timeout(600)
 def test_maths_is_rendered_by_the_vendored_mathjax(site):
     with_math = 0
@@ -80,6 +81,7 @@ def test_maths_is_rendered_by_the_vendored_mathjax(site):
     assert with_math >= 3, "expected maths on the architectures, notation … pages"
 
 
+@pytest.mark.slow  # needs the built site
 def test_result_cells_put_the_standard_error_on_its_own_line(site):
     html = (site / "results" / "ci.html").read_text(encoding="utf-8")
     assert re.search(r'<td class="[^"]*\bnum\b[^"]*"><p>(<strong>)?0\.\d+<span '
@@ -129,6 +131,7 @@ def _probe(page: Path) -> dict:
     return json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
 
 
+@pytest.mark.slow  # needs the built site and a browser
 @pytest.mark.timeout(900)
 @pytest.mark.skipif(CHROMIUM is None, reason="headless Chromium is not installed")
 @pytest.mark.parametrize("name", BROWSER_PAGES)
