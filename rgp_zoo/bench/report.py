@@ -414,14 +414,17 @@ def calibration_table(ds, di: int) -> list[str]:  # noqa: ANN001
         f"Calibration{how}: spread factors fitted on the training sequences only "
         "and applied unchanged to these test forecasts (raw: as simulated; cal.: "
         "one factor s; cal./step: a factor per step):",
-        "",
-        "| preset | n | " + " | ".join(c.label for c in cols) + " |",
-        "|---|---:|" + "---:|" * len(cols),
     ]
-    for i in keep:
-        row = [f"**{cells[i, j]}**" if bold[i, j] else cells[i, j]
-               for j in range(len(cols))]
-        out.append(f"| {presets[i]} | {n_row[i]} | " + " | ".join(row) + " |")
+    # two tables of the same rows, so that each fits a 1280 px page
+    for part in (range(0, 6), range(6, len(cols))):
+        out += [
+            "",
+            "| preset | n | " + " | ".join(cols[j].label for j in part) + " |",
+            "|---|---:|" + "---:|" * len(part),
+        ]
+        for i in keep:
+            row = [f"**{cells[i, j]}**" if bold[i, j] else cells[i, j] for j in part]
+            out.append(f"| {presets[i]} | {n_row[i]} | " + " | ".join(row) + " |")
     return out
 
 

@@ -50,11 +50,15 @@ def test_calibration_table_shows_raw_and_calibrated(tmp_path: Path) -> None:
     ds = read_results(_folder(tmp_path))
     assert has_calibration(ds) and has_calibration(ds, 0)
     table = calibration_table(ds, 0)
-    rows = {
-        line.strip("|").split("|")[0].strip(): [c.strip() for c in
-                                                line.strip("|").split("|")[1:]]
-        for line in table if line.startswith("| ") and not line.startswith("| preset")
-    }
+    # two tables of the same rows (coverage and calibration error; NLPD, CRPS, s)
+    assert sum(line.startswith("| preset") for line in table) == 2
+    rows: dict[str, list[str]] = {}
+    for line in table:
+        if line.startswith("| ") and not line.startswith("| preset"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows[cells[0]] = rows.get(cells[0], []) + (
+                cells[1:] if cells[0] not in rows else cells[2:]
+            )
     assert set(rows) == {"narrow", "wide"}  # "plain" was not recalibrated
     # n, cov raw, cov cal, cov cal/step, ..., spread factor last
     assert rows["narrow"][1].startswith("0.600") and rows["narrow"][2].startswith(
