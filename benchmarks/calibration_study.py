@@ -232,8 +232,8 @@ task's training data only, and to store the calibrated scores beside the raw
 ones (`rgp_zoo.bench.calibration`):
 
 ```toml
-calibration = "tail"          # or "loo"; absent: no calibration
-calibration_fraction = 0.3    # "tail" only (default 0.3)
+calibration = "auto"          # or "tail", "loo"; absent: no calibration
+calibration_fraction = 0.3    # "tail" and "auto" (default 0.3)
 ```
 
 Both keys enter the task hash only when set, so suites without them keep their
@@ -251,7 +251,14 @@ of the $N \ge 2$ training sequences, the preset is fitted on the other $N-1$ and
 that sequence is simulated from its first $L$ frames. Use `"loo"` where the
 training sequences are too short for a tail (CMU running: 40–44 frames with
 $L = 20$), `"tail"` where there is one training record (the system
-identification sets).
+identification sets); `"auto"` does both, per task: `"loo"` where the training
+split has at least two sequences, else `"tail"` (each record names the method
+it used). The `ci`, `sysid` and `cross_subject` suites run with `"auto"`; their
+result pages show the raw and recalibrated scores side by side and a
+`calibration.png` with the reliability diagram (raw and with $s$) and the 90 %
+coverage against horizon (raw and with $s_h$) of every recalibrated preset
+({doc}`results/ci`: GP-NARX on CMU walking 0.716 raw, 0.859 calibrated, with
+$s = 1.45$ from leaving one training walk out).
 
 **Factors.** Rescaling the $S$ paths about their mean,
 $\tilde y_{s,t} = \bar y_t + c\,(y_{s,t} - \bar y_t)$, moves every sample quantile
