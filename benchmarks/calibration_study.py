@@ -258,7 +258,14 @@ result pages show the raw and recalibrated scores side by side and a
 `calibration.png` with the reliability diagram (raw and with $s$) and the 90 %
 coverage against horizon (raw and with $s_h$) of every recalibrated preset
 ({doc}`results/ci`: GP-NARX on CMU walking 0.716 raw, 0.859 calibrated, with
-$s = 1.45$ from leaving one training walk out).
+$s = 1.45$ from leaving one training walk out). Per architecture and dataset, from
+the committed runs (solid raw, dashed recalibrated):
+
+![ci suite: reliability raw and recalibrated, and 90 % coverage against horizon, per preset on CMU walking, running and the gas furnace](results/ci/calibration.png)
+
+![sysid suite: reliability raw and recalibrated, and 90 % coverage against horizon, per architecture on the eight records](results/sysid/calibration.png)
+
+![cross_subject suite: reliability raw and recalibrated, and 90 % coverage against horizon, trained on subject 35, tested on 35 and 02](results/cross_subject/calibration.png)
 
 **Factors.** Rescaling the $S$ paths about their mean,
 $\tilde y_{s,t} = \bar y_t + c\,(y_{s,t} - \bar y_t)$, moves every sample quantile

@@ -1151,7 +1151,9 @@ def _calibration_plot(ds, folder: Path) -> Path:  # noqa: ANN001
             st = preset_style(pi, len(presets))
             top.plot(lv, raw[pi, k], marker="o", lw=1, **st)
             top.plot(lv, cal[pi, k], marker="s", lw=1, **{**st, "linestyle": "--"})
-            w = max(1, int(np.isfinite(step_raw[pi, k]).sum()) // 40)
+            # a single test sequence gives 0/1 per step: a moving mean of 1/15 of
+            # the horizon shows the trend
+            w = max(1, int(np.isfinite(step_raw[pi, k]).sum()) // 15)
             bottom.plot(h, _smooth(step_raw[pi, k], w), lw=1, **st)
             bottom.plot(h, _smooth(step_cal[pi, k], w), lw=1,
                         **{**st, "linestyle": "--"})
@@ -1166,8 +1168,8 @@ def _calibration_plot(ds, folder: Path) -> Path:  # noqa: ANN001
     _figure_legend(
         fig, presets, drawn,
         "solid: raw forecasts; dashed: spread rescaled by the factors fitted on "
-        "training data\n(top: one factor s; bottom: a factor per step); grey: "
-        "nominal; mean over test sequences and seeds",
+        "training data\n(top: one factor s; bottom: a factor per step, moving mean "
+        "over 1/15 of the horizon); grey: nominal; mean over test sequences and seeds",
     )
     path = _finish(fig, folder / "calibration.png")
     plt.close(fig)
