@@ -45,6 +45,7 @@ import re
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 from rgp_zoo.runtime import COMPILE_PROFILES
@@ -52,30 +53,27 @@ from rgp_zoo.runtime import COMPILE_PROFILES
 __all__ = ["main"]
 
 
-def _non_negative_int(text: str) -> int:
-    """An integer ≥ 0 (argparse type: a bad value is a usage error, exit 2)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer >= 0, got {text!r}"
-        ) from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+def _int_at_least(lowest: int) -> Callable[[str], int]:
+    """An argparse type: an integer ≥ ``lowest`` (else a usage error, exit 2)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer >= {lowest}, got {text!r}"
+            ) from None
+        if value < lowest:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer >= {lowest}, got {value}"
+            )
+        return value
+
+    return parse
 
 
-def _positive_int(text: str) -> int:
-    """An integer ≥ 1 (argparse type: a bad value is a usage error, exit 2)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected an integer >= 1, got {text!r}"
-        ) from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
-    return value
+_non_negative_int = _int_at_least(0)
+_positive_int = _int_at_least(1)
 
 
 def _positive_seconds(text: str) -> float:

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from rgp_zoo.bench.errors import ResultsCorruptError
+from rgp_zoo.bench.scoring import PLAUSIBILITY_SCORES
 from rgp_zoo.bench.spec import Column, column
 from rgp_zoo.bench.store import read_results, verify_folder
 
@@ -242,14 +243,7 @@ def _learned_only(col: Column) -> bool:
 
 #: the motion-plausibility columns, in their own table per mocap dataset
 #: (:func:`plausibility_table`); the recorded frames' skate is shown, not ranked
-PLAUSIBILITY_VARIABLES = (
-    "foot_skate_path_median",
-    "foot_skate_mean_path",
-    "foot_skate_recorded",
-    "joint_speed_ratio",
-    "joint_speed_ratio_late",
-    "hip_swing_ratio",
-)
+PLAUSIBILITY_VARIABLES = tuple(v for v in PLAUSIBILITY_SCORES if v != "motion_frozen")
 
 
 def frozen_rows(ds, di: int) -> set[int]:  # noqa: ANN001
