@@ -141,11 +141,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--worker-threads",
         type=_non_negative_int,
-        default=None,
+        default=0,
         metavar="N",
-        help="compute threads (XLA, BLAS) of each process-executor worker "
-        "(default: the cores shared evenly between --jobs; 0: leave them as the "
-        "environment sets them)",
+        help="compute threads (XLA, BLAS) of each process-executor worker; 1 "
+        "switches XLA's Eigen pool off (default 0: as the environment sets them)",
     )
     r.add_argument(
         "--scheduler",

@@ -109,17 +109,6 @@ def worker_thread_flags(threads: int) -> str:
     return "--xla_cpu_multi_thread_eigen=false" if threads == 1 else ""
 
 
-def threads_per_worker(jobs: int, cores: int | None = None) -> int:
-    """Compute threads each of ``jobs`` workers gets: the cores shared evenly."""
-    if cores is None:
-        cores = (
-            len(os.sched_getaffinity(0))
-            if hasattr(os, "sched_getaffinity")
-            else os.cpu_count() or 1
-        )
-    return max(1, int(cores) // max(1, int(jobs)))
-
-
 def _limit_threads(threads: int | None) -> None:
     """Set this (fresh) process's XLA and BLAS thread counts before JAX starts."""
     if not threads:
@@ -158,11 +147,15 @@ def _worker_main(conn, threads: int | None = None) -> None:  # noqa: ANN001 - a 
 class ProcessExecutor:
     """A pool of ``jobs`` spawned worker processes with per-task hard limits.
 
-    Each worker's XLA and BLAS thread pools are held to ``threads`` (default:
-    the cores shared evenly, :func:`threads_per_worker`; ``0`` leaves the
-    inherited settings), so two workers on two cores do not run four compute
-    threads. Results do not depend on it (only the order of floating-point
-    reductions inside a kernel could, at rounding level).
+    ``threads`` (default 0: the inherited settings) holds each worker's XLA and
+    BLAS thread pools to that many threads (1: XLA's Eigen pool off), so that
+    ``jobs`` workers on ``jobs`` cores need not run ``jobs²`` compute threads.
+    Measured on 2 cores (thesis-suite subset latent_v1 and fo_v1 on walk and
+    run at a quarter of their steps, alternated, second round): one worker
+    93.6 s, two workers 102.6 s inheriting the threads, 102.0 s with one thread
+    each — neither the second worker nor the limit pays there, so both are
+    options, not defaults. Results do not depend on it (only the order of
+    floating-point reductions inside a kernel could, at rounding level).
     """
 
     name = "process"
@@ -172,7 +165,7 @@ class ProcessExecutor:
     ) -> None:
         self.jobs = max(1, int(jobs))
         self.grace_s = _grace(grace_s)
-        self.threads = threads_per_worker(self.jobs) if threads is None else threads
+        self.threads = 0 if threads is None else int(threads)
         self._ctx = mp.get_context("spawn")
 
     def _spawn(self):  # noqa: ANN202

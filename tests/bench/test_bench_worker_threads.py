@@ -1,6 +1,5 @@
-"""Process-pool workers hold XLA's and BLAS's thread pools to their share of the
-cores (two workers on two cores: one compute thread each), without overriding a
-setting the user made."""
+"""Process-pool workers can hold XLA's and BLAS's thread pools to N threads
+(``--worker-threads``), without overriding a setting the user made."""
 
 from __future__ import annotations
 
@@ -9,19 +8,12 @@ import multiprocessing as mp
 import pytest
 
 from rgp_zoo.bench import executors
-from rgp_zoo.bench.executors import (
-    ProcessExecutor,
-    threads_per_worker,
-    worker_thread_flags,
-)
+from rgp_zoo.bench.executors import ProcessExecutor, worker_thread_flags
 
 
-def test_cores_are_shared_evenly() -> None:
-    assert threads_per_worker(2, cores=2) == 1
-    assert threads_per_worker(1, cores=2) == 2
-    assert threads_per_worker(3, cores=8) == 2
-    assert threads_per_worker(4, cores=2) == 1  # never fewer than one
-    assert ProcessExecutor(jobs=1, threads=0).threads == 0  # 0: inherit
+def test_the_default_inherits_the_environment() -> None:
+    assert ProcessExecutor(jobs=2).threads == 0
+    assert ProcessExecutor(jobs=2, threads=1).threads == 1
 
 
 def test_one_thread_switches_the_eigen_pool_off() -> None:
