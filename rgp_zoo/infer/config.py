@@ -136,10 +136,9 @@ class Convergence:
         n, w = len(stage_elbos), self.window
         if n < self.first_check():
             return False
-        import numpy as np
-
-        v = np.asarray(stage_elbos[n - 2 * w:], dtype=float)
-        return bool(np.mean(v[w:]) - np.mean(v[:w]) < self.min_gain)
+        last = math.fsum(stage_elbos[n - w:]) / w
+        before = math.fsum(stage_elbos[n - 2 * w:n - w]) / w
+        return last - before < self.min_gain
 
 
 @dataclass(frozen=True, kw_only=True)
