@@ -50,6 +50,7 @@ def main() -> None:
     from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
     from rgp_zoo.data.registry import load_dataset
     from rgp_zoo.gp.layer import SparseGPConfig
+    from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.models import get_architecture
     from rgp_zoo.models.latent_rgp import Config
@@ -86,7 +87,7 @@ def main() -> None:
     )
     arch = get_architecture("latent_rgp")
     t0 = time.perf_counter()
-    fitted = arch.fit(train, cfg, train_config, seed=args.seed)
+    fitted = fit_model(arch, train, cfg, train_config, seed=args.seed)
     fit_s = time.perf_counter() - t0
     print(f"# latent_rgp D_h=1 on cmu_walk: {args}")
     print(

@@ -710,6 +710,7 @@ def work_compiles(task: dict) -> dict:
 
     _set_precision("f64")
     from rgp_zoo.data.sequence import Sequence, SequenceBatch
+    from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.infer.fit import step_cache_info
     from rgp_zoo.models.gp_narx import GPNARX
@@ -744,13 +745,13 @@ def work_compiles(task: dict) -> dict:
     )
     c0 = counter.count
     t0 = time.perf_counter()
-    first = arch.fit(data(0), config, tc, seed=0)
+    first = fit_model(arch, data(0), config, tc, seed=0)
     t_first = time.perf_counter() - t0
     first_fit = counter.count - c0
     c1 = counter.count
     t0 = time.perf_counter()
-    arch.fit(data(0), config, tc, seed=1)
-    arch.fit(data(5), config, tc, seed=2)  # other data values, same shapes
+    fit_model(arch, data(0), config, tc, seed=1)
+    fit_model(arch, data(5), config, tc, seed=2)  # other data values, same shapes
     t_again = (time.perf_counter() - t0) / 2
     refits = counter.count - c1
     return {
@@ -773,6 +774,7 @@ def work_estimator(task: dict) -> dict:
     _set_precision("f64")
     from rgp_zoo.data import toy
     from rgp_zoo.gp.layer import SparseGPConfig
+    from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.models.gp_narx import GPNARX, Config
 
@@ -786,7 +788,7 @@ def work_estimator(task: dict) -> dict:
         for seed in range(task.get("seeds", 4)):
             train, test = toy.sine(0)
             cfg = Config(lag_y=20, gp=SparseGPConfig(num_inducing=20, estimator=est))
-            f = arch.fit(train, cfg, tc, seed=seed)
+            f = fit_model(arch, train, cfg, tc, seed=seed)
             seq = test[0]
             pred = f.predict(seq, seed_length=20, num_paths=100, seed=1)
             rows.append(

@@ -30,6 +30,7 @@ def main() -> None:
 
     from rgp_zoo.data import toy
     from rgp_zoo.gp.layer import SparseGPConfig
+    from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.models import get_architecture
     from rgp_zoo.models.latent_rgp import Config
@@ -76,7 +77,7 @@ def main() -> None:
             elbos, mses, secs = [], [], []
             for seed in range(args.seeds):
                 t0 = time.perf_counter()
-                fitted = arch.fit(train, cfg, train_config, seed=seed)
+                fitted = fit_model(arch, train, cfg, train_config, seed=seed)
                 secs.append(time.perf_counter() - t0)
                 elbos.append(fitted.final_elbo_per_obs)
                 per_seq = []

@@ -66,6 +66,7 @@ def main() -> None:
     tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
     from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
     from rgp_zoo.data.registry import load_dataset
+    from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.metrics.point import mse
     from rgp_zoo.models import get_architecture
@@ -106,7 +107,7 @@ def main() -> None:
             lag_y=20, lag_u=0 if name == "V1" else 20, coupling=COUPLING[name], gp=gp
         )
         t0 = time.perf_counter()
-        fitted = arch.fit(train, cfg, tc, seed=args.seed)
+        fitted = fit_model(arch, train, cfg, tc, seed=args.seed)
         t_fit = time.perf_counter() - t0
         scores = []
         for i, seq in enumerate(test):

@@ -47,6 +47,7 @@ import numpy as np
 import rgp_zoo
 from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
 from rgp_zoo.data.registry import load_dataset
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import get_architecture
 from rgp_zoo.models.mixed import Config, controllability, stride_frequency, synthesise_transition
@@ -169,7 +170,7 @@ def main() -> None:  # noqa: D103
     tc = TrainConfig(stages=stages)
     load0 = os.getloadavg()[0]  # the machine is shared: context for fit_seconds
     t0 = time.perf_counter()
-    fitted = get_architecture("mixed").fit(train, cfg, tc, seed=args.seed)
+    fitted = fit_model(get_architecture("mixed"), train, cfg, tc, seed=args.seed)
     fit_s = time.perf_counter() - t0
     load1 = os.getloadavg()[0]
 

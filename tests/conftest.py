@@ -10,6 +10,7 @@ import pytest
 import rgp_zoo
 from rgp_zoo.data import toy
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import get_architecture
 
@@ -65,7 +66,7 @@ def narx_sine():
     cfg = arch.Config(
         lag_y=20, gp=SparseGPConfig(num_inducing=20, estimator="analytic")
     )
-    return arch.fit(train, cfg, SINE_TRAIN, seed=0), test
+    return fit_model(arch, train, cfg, SINE_TRAIN, seed=0), test
 
 
 @pytest.fixture(scope="session")
@@ -75,4 +76,4 @@ def narx_noisy_sine():
     cfg = arch.Config(
         lag_y=20, gp=SparseGPConfig(num_inducing=20, estimator="analytic")
     )
-    return arch.fit(train, cfg, SINE_TRAIN, seed=0), test
+    return fit_model(arch, train, cfg, SINE_TRAIN, seed=0), test

@@ -79,6 +79,7 @@ from rgp_zoo.bench.scoring import (
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.normalise import Normaliser, fit_normalisers, normalise_batch
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
+from rgp_zoo.infer.training import fit_model
 
 __all__ = [
     "PROTOCOL_VERSION",
@@ -499,7 +500,8 @@ def fit_preset(
     t0 = time.perf_counter()
     starts = []
     for start_seed in restart_seeds(seed, restarts):
-        starts.append(architecture.fit(train_n, config, train_config, seed=start_seed))
+        starts.append(fit_model(architecture, train_n, config, train_config,
+                                seed=start_seed))
     fit_wall = time.perf_counter() - t0
     elbos = [_finite_or_nan(f.final_elbo_per_obs) for f in starts]
     chosen = best_start(elbos)

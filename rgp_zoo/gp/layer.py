@@ -49,6 +49,7 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.distributions import constraints
 
+from rgp_zoo.core.errors import ConfigError
 from rgp_zoo.gp.conditional import conditional, projected_moments, summed_moments
 from rgp_zoo.gp.inducing import (
     Q_FAMILIES,
@@ -73,9 +74,6 @@ Estimator = Literal["analytic", "sampled_u"]
 
 
 def _config_error(msg: str) -> Exception:
-    # imported lazily to keep gp/ free of models/ at import time
-    from rgp_zoo.models.base import ConfigError
-
     return ConfigError(msg)
 
 

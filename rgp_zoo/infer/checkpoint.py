@@ -12,7 +12,7 @@ less). Files are written atomically (temporary file + rename) and read with
 
 Loading checks the file against what it claims to hold: the header's entries and
 their types, the arrays against the manifest, and — for architectures that can
-derive it (:meth:`~rgp_zoo.models.base.Architecture.param_shapes`) — the
+derive it (:func:`~rgp_zoo.infer.training.param_shapes`) — the
 parameter names and shapes against what the architecture's initialisation gives
 for the config and the recorded training signature. A deleted, added or
 re-shaped array raises :class:`CheckpointError` naming it.
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from rgp_zoo import __version__
+from rgp_zoo.infer.training import param_shapes
 from rgp_zoo.io import atomic_write_with
 from rgp_zoo.models.base import FittedModel, config_from_dict, config_to_dict
 
@@ -324,13 +325,13 @@ def _compare(
 def _architecture_shapes(
     path: Path, arch: Any, config: Any, signature: dict[str, Any]
 ) -> dict[str, tuple[int, ...]] | None:
-    """``arch.param_shapes(config, signature)``, or ``None`` with a warning.
+    """:func:`~rgp_zoo.infer.training.param_shapes`, or ``None`` with a warning.
 
     ``None`` when they cannot be derived (an architecture that refuses the
     reconstructed data).
     """
     try:
-        return arch.param_shapes(config, signature)
+        return param_shapes(arch, config, signature)
     except Exception as exc:  # noqa: BLE001 - the manifest check still applies
         warnings.warn(
             f"{path}: could not derive the parameter shapes of {arch.name!r} from "

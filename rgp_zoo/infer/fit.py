@@ -30,8 +30,8 @@ from numpyro.infer import SVI, TraceMeanField_ELBO
 from numpyro.infer.util import transform_fn
 from numpyro.optim import optax_to_numpyro
 
+from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
-from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.keys import KeyPool, pooled_keys
 from rgp_zoo.infer.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.models.base import (

@@ -156,7 +156,7 @@ def nlpd_from_samples(
 
     Per step and channel the predictive is ``N(mean_s x, var_s x)`` with the
     unbiased sample variance (``ddof = 1``, as
-    :attr:`rgp_zoo.infer.prediction.Prediction.var`), clamped at ``var_floor``.
+    :attr:`rgp_zoo.core.prediction.Prediction.var`), clamped at ``var_floor``.
 
     Args:
         samples: sample paths ``(S, T, D)`` with ``S >= 2``.

@@ -40,8 +40,8 @@ from rgp_zoo.metrics.calibration import (
 from rgp_zoo.metrics.point import MetricInputError, _as_float_array, mse, mse_per_step
 
 if TYPE_CHECKING:
+    from rgp_zoo.core.prediction import Prediction
     from rgp_zoo.data.sequence import Sequence
-    from rgp_zoo.infer.prediction import Prediction
 
 __all__ = ["ForecastScores", "score_forecast", "score_prediction"]
 
@@ -191,7 +191,7 @@ def score_prediction(
     truth: ArrayLike | Sequence,
     **kwargs: Any,
 ) -> ForecastScores:
-    """Score a :class:`~rgp_zoo.infer.prediction.Prediction` (thin wrapper).
+    """Score a :class:`~rgp_zoo.core.prediction.Prediction` (thin wrapper).
 
     Scores are in the prediction's units: for original units pass
     ``prediction.in_original_units()`` and the un-normalised truth.

@@ -42,6 +42,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from rgp_zoo.core.prediction import rescale_about_mean
 from rgp_zoo.metrics.calibration import (
     _check_levels,
     _samples_and_truth,
@@ -90,8 +91,7 @@ def rescale_spread(samples: ArrayLike, factor: float) -> np.ndarray:
     c = float(factor)
     if not (np.isfinite(c) and c > 0):
         raise MetricInputError(f"spread factor must be a positive number, got {factor}")
-    mean = s.mean(axis=0, keepdims=True)
-    return mean + c * (s - mean)
+    return rescale_about_mean(s, c)
 
 
 def fit_spread_factor(

@@ -1,21 +1,27 @@
 """The contract every architecture of the zoo follows.
 
-An :class:`Architecture` turns training sequences into a :class:`FittedModel`
-(``fit``) and a fitted model plus a seed window into a
-:class:`~rgp_zoo.infer.prediction.Prediction` (``predict``). SVI architectures
-(GP-NARX, latent RGP, GP-SSM, mixed) subclass :class:`SVIArchitecture`, which adds
-the NumPyro ``model``/``guide`` pair, the training data, and initial parameters;
-closed-form baselines implement ``fit`` directly.
+An :class:`Architecture` declares how training sequences become a
+:class:`FittedModel` and turns a fitted model plus a seed window into a
+:class:`~rgp_zoo.core.prediction.Prediction` (``predict``). SVI architectures
+(GP-NARX, latent RGP, GP-SSM, the skeleton GP-NARX) subclass
+:class:`SVIArchitecture`, which declares the NumPyro ``model``/``guide`` pair, the
+training data, and initial parameters; :class:`DelegatingArchitecture` (mixed)
+names another architecture to train on transformed data; closed-form baselines
+implement ``fit`` directly. :func:`~rgp_zoo.infer.training.fit_model` trains all three
+kinds: an architecture never imports the trainer (the layers of
+``docs/architecture.md``).
 
 Configuration is a frozen, keyword-only dataclass per architecture; it travels to
 ``model``/``guide`` as a static keyword argument, never as traced arrays.
 
 Every subclass's ``fit`` and ``predict`` are checked at the boundary (wrapped once
 per class by :meth:`Architecture.__init_subclass__`, so the architectures need not
-repeat it): ``fit`` takes a non-empty :class:`SequenceBatch` (a list of sequences is
-converted; an empty one raises :class:`DataValidationError`) whose channels are of a
-trainable magnitude, and records :func:`train_signature` on the fitted model;
-``predict`` takes a :class:`Sequence` with the trained ``D_y`` and ``num_paths >= 1``.
+repeat it; :func:`~rgp_zoo.infer.training.fit_model` applies the same checks
+to the architectures it trains): ``fit`` takes a non-empty :class:`SequenceBatch`
+(a list of sequences is converted; an empty one raises
+:class:`DataValidationError`) whose channels are of a trainable magnitude, and
+records :func:`train_signature` on the fitted model; ``predict`` takes a
+:class:`Sequence` with the trained ``D_y`` and ``num_paths >= 1``.
 """
 
 from __future__ import annotations
@@ -31,14 +37,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from rgp_zoo.core.config import IDENTITY_WHEN_SET, ConfigError, TrainConfig
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import DataValidationError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.infer.config import IDENTITY_WHEN_SET, ConfigError, TrainConfig
-from rgp_zoo.infer.prediction import Prediction
 
 __all__ = [
     "Architecture",
     "ConfigError",
+    "DelegatingArchitecture",
     "FittedModel",
     "IncompatibleDataError",
     "SVIArchitecture",
@@ -50,6 +57,7 @@ __all__ = [
     "config_identity",
     "config_to_dict",
     "max_data_magnitude",
+    "signature_batch",
     "train_signature",
 ]
 
@@ -138,7 +146,7 @@ def train_signature(batch: SequenceBatch) -> dict[str, Any]:
     """What a fit's parameter shapes may depend on, JSON-ready.
 
     ``D_y``, ``D_u``, the channel names, the sequence lengths and labels (see
-    :meth:`Architecture.param_shapes`).
+    :meth:`Architecture.param_shapes`, :func:`signature_batch`).
     """
     return {
         "D_y": batch.D_y,
@@ -150,7 +158,7 @@ def train_signature(batch: SequenceBatch) -> dict[str, Any]:
     }
 
 
-def _signature_batch(signature: dict[str, Any]) -> SequenceBatch:
+def signature_batch(signature: dict[str, Any]) -> SequenceBatch:
     """Random data of the shapes of ``signature`` (:func:`train_signature`).
 
     Sequences of its dimensions, channel names, lengths and labels.
@@ -336,7 +344,7 @@ class FittedModel:
             ``D_y``, ``D_u``, channel names, lengths, labels), recorded by ``fit``;
             empty when unknown (a model loaded from an older checkpoint).
         steps_run: SVI steps run per stage (fewer than the stage's ``steps``
-            where :class:`~rgp_zoo.infer.config.Convergence` ended it);
+            where :class:`~rgp_zoo.core.config.Convergence` ended it);
             ``None`` for closed-form models.
     """
 
@@ -379,9 +387,11 @@ class FittedModel:
 class Architecture:
     """Base class of registry entries.
 
-    Subclasses set ``name``, ``description``, ``Config`` and implement ``fit`` and
-    ``predict``; each subclass's own ``fit`` and ``predict`` are wrapped with the
-    boundary checks of the module docstring.
+    Subclasses set ``name``, ``description``, ``Config`` and implement ``predict``
+    and either ``fit`` (a closed-form model) or the members of
+    :class:`SVIArchitecture` or :class:`DelegatingArchitecture`; each subclass's own
+    ``fit`` and ``predict`` are wrapped with the boundary checks of the module
+    docstring. :func:`~rgp_zoo.infer.training.fit_model` trains any of them.
     """
 
     name: ClassVar[str]
@@ -434,8 +444,25 @@ class Architecture:
         *,
         seed: int = 0,
     ) -> FittedModel:
-        """Train on ``train`` (already normalised as the protocol requires)."""
-        raise NotImplementedError
+        """Closed-form training on ``train`` (normalised as the protocol requires).
+
+        Architectures trained by SVI or through another architecture do not
+        implement it: :func:`~rgp_zoo.infer.training.fit_model` trains every kind.
+        """
+        raise NotImplementedError(
+            f"architecture {self.name!r} is not fitted in closed form; train it with "
+            "rgp_zoo.infer.fit_model(arch, train, config, train_config, seed=...)"
+        )
+
+    def finish_fit(
+        self, fitted: FittedModel, train: SequenceBatch, config: Any
+    ) -> FittedModel:
+        """What the architecture adds to a fit made by the trainer.
+
+        :func:`~rgp_zoo.infer.training.fit_model` calls it with the checked
+        training batch; by default ``fitted`` is returned unchanged.
+        """
+        return fitted
 
     def predict(
         self,
@@ -469,7 +496,9 @@ class SVIArchitecture(Architecture):
 
     Subclasses implement ``model``/``guide`` (same signature:
     ``(batch: dict[str, Array], *, config, n_total: int)``), ``training_data``
-    and ``init_params``; ``fit`` is provided by :func:`rgp_zoo.infer.fit.fit_svi`.
+    and ``init_params``; :func:`~rgp_zoo.infer.training.fit_model` trains them (by
+    :func:`rgp_zoo.infer.fit.fit_svi`, after ``check_data``), and
+    :func:`rgp_zoo.infer.training.param_shapes` derives their parameter shapes.
     """
 
     def training_data(self, train: SequenceBatch, config: Any) -> dict[str, np.ndarray]:
@@ -488,19 +517,6 @@ class SVIArchitecture(Architecture):
         """Data-dependent initial values of ``numpyro.param`` sites (constrained)."""
         return {}
 
-    def param_shapes(
-        self, config: Any, signature: dict[str, Any]
-    ) -> dict[str, tuple[int, ...]] | None:
-        """The parameter shapes NumPyro's initialisation gives.
-
-        On random data of ``signature``'s dimensions, names and lengths, traced
-        abstractly: nothing is compiled (see
-        :func:`rgp_zoo.infer.fit.initial_param_shapes`).
-        """
-        from rgp_zoo.infer.fit import initial_param_shapes
-
-        return initial_param_shapes(self, _signature_batch(signature), config)
-
     def n_obs(self, data: dict[str, np.ndarray], config: Any) -> int:
         """Scalar observations in ``data`` (the ELBO is reported per observation)."""
         raise NotImplementedError
@@ -513,16 +529,18 @@ class SVIArchitecture(Architecture):
         """NumPyro guide."""
         raise NotImplementedError
 
-    def fit(
-        self,
-        train: SequenceBatch,
-        config: Any,
-        train_config: TrainConfig,
-        *,
-        seed: int = 0,
-    ) -> FittedModel:
-        """Train by minibatch SVI (see :func:`rgp_zoo.infer.fit.fit_svi`)."""
-        from rgp_zoo.infer.fit import fit_svi
 
-        self.check_data(train, config)
-        return fit_svi(self, train, config, train_config, seed=seed)
+class DelegatingArchitecture(Architecture):
+    """An architecture trained as another architecture on transformed data.
+
+    Subclasses implement :meth:`delegate` and :meth:`finish_fit` (which turns
+    the other architecture's fit into this one's);
+    :func:`~rgp_zoo.infer.training.fit_model` trains the architecture that
+    :meth:`delegate` names.
+    """
+
+    def delegate(
+        self, train: SequenceBatch, config: Any
+    ) -> tuple[Architecture, SequenceBatch, Any]:
+        """Check ``train`` and return ``(architecture, its data, its config)``."""
+        raise NotImplementedError

@@ -1,7 +1,7 @@
 r"""Baselines a practitioner tries first: zero-velocity, Bayesian linear AR, a GRU.
 
 All three follow the :class:`~rgp_zoo.models.base.Architecture` contract and return
-the shared :class:`~rgp_zoo.infer.prediction.Prediction`, so the same metrics score
+the shared :class:`~rgp_zoo.core.prediction.Prediction`, so the same metrics score
 them and the GP models.
 
 **Zero-velocity** (``"zero_velocity"``; Martinez et al. 2017): :math:`\hat y_t =
@@ -55,7 +55,7 @@ reads :math:`x_t = [y_{t-1}, u_t]` and a dense head outputs
 :math:`s_t = s_{\min} + \mathrm{softplus}(\cdot)`. Trained by minimising the
 one-step negative log-likelihood per observation on random subsequences (hidden state
 starts at zero on each; the first ``burn_in`` steps are not scored) with optax Adam
-over the stages of the :class:`~rgp_zoo.infer.config.TrainConfig`. Prediction warms
+over the stages of the :class:`~rgp_zoo.core.config.TrainConfig`. Prediction warms
 the hidden state up on the seed window (teacher forcing), then feeds each path's own
 sampled outputs back. Parameters are stored flat (``"cell/ir/kernel"`` → array); see
 :func:`flatten_params` / :func:`unflatten_params`. Its training trace is a
@@ -81,12 +81,11 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.special import gammaln
 
+from rgp_zoo.core.config import TrainConfig
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_dataset
-from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
     IDENTITY_WHEN_SET,
     Architecture,
@@ -94,6 +93,7 @@ from rgp_zoo.models.base import (
     FittedModel,
     IncompatibleDataError,
 )
+from rgp_zoo.models.rollout import check_seed_window
 
 __all__ = [
     "GRUBaseline",

@@ -36,6 +36,7 @@ import numpy as np
 import numpyro
 from numpyro.distributions import Normal
 
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_dataset
 from rgp_zoo.gp.layer import (
@@ -47,10 +48,13 @@ from rgp_zoo.gp.layer import (
     sparse_gp_model,
 )
 from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
-from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
-from rgp_zoo.models.base import ConfigError, FittedModel, IncompatibleDataError
-from rgp_zoo.models.base import SVIArchitecture
+from rgp_zoo.models.base import (
+    ConfigError,
+    FittedModel,
+    IncompatibleDataError,
+    SVIArchitecture,
+)
+from rgp_zoo.models.rollout import check_seed_window, control_windows, narx_rollout
 
 __all__ = ["Config", "GPNARX"]
 

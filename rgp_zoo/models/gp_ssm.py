@@ -68,6 +68,7 @@ import numpyro
 from numpyro import handlers
 from numpyro.distributions import Normal
 
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import (
@@ -80,8 +81,6 @@ from rgp_zoo.gp.layer import (
 )
 from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.gp.linalg import solve_upper
-from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
     ConfigError,
     FittedModel,
@@ -94,6 +93,7 @@ from rgp_zoo.models.recognition import (
     apply_window_encoder,
     window_encoder,
 )
+from rgp_zoo.models.rollout import check_seed_window
 
 __all__ = ["Config", "GPSSM"]
 

@@ -114,6 +114,7 @@ import numpyro
 from numpyro import handlers
 from numpyro.distributions import Delta, ImproperUniform, Normal, constraints
 
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.kernels import InputBlocks
@@ -126,8 +127,6 @@ from rgp_zoo.gp.layer import (
     sparse_gp_model,
 )
 from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
-from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window, control_windows
 from rgp_zoo.models.base import (
     ConfigError,
     FittedModel,
@@ -144,6 +143,7 @@ from rgp_zoo.models.recognition import (
     step_network,
     window_encoder,
 )
+from rgp_zoo.models.rollout import check_seed_window, control_windows
 
 __all__ = ["Config", "LatentRGP", "layer_init_params", "lag_windows"]
 

@@ -31,13 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.normalise import Normaliser
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.models.base import (
     Architecture,
     ConfigError,
+    DelegatingArchitecture,
     FittedModel,
     IncompatibleDataError,
     config_from_dict,
@@ -141,7 +141,7 @@ def with_class_controls(
     )
 
 
-class MixedMotion(Architecture):
+class MixedMotion(DelegatingArchitecture):
     """One model for several motion classes, the class entering as a control."""
 
     name = "mixed"
@@ -174,21 +174,20 @@ class MixedMotion(Architecture):
         cfg: Config = fitted.config
         return replace(fitted, architecture=cfg.base, config=cfg.build_base_config())
 
-    def fit(
-        self,
-        train: SequenceBatch,
-        config: Config,
-        train_config: TrainConfig,
-        *,
-        seed: int = 0,
-    ) -> FittedModel:
-        """Train the base on the sequences with class channels appended."""
+    def delegate(
+        self, train: SequenceBatch, config: Config
+    ) -> tuple[Architecture, SequenceBatch, Any]:
+        """The base, trained on the sequences with class channels appended."""
         from rgp_zoo.models import get_architecture
 
         self.check_data(train, config)
         base = get_architecture(config.base)
-        fitted = base.fit(self._augment(train, config), config.build_base_config(base),
-                          train_config, seed=seed)
+        return base, self._augment(train, config), config.build_base_config(base)
+
+    def finish_fit(
+        self, fitted: FittedModel, train: SequenceBatch, config: Config
+    ) -> FittedModel:
+        """The base's fit, relabelled as this architecture's."""
         return replace(fitted, architecture=self.name, config=config)
 
     def predict(

@@ -84,6 +84,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
@@ -97,9 +98,6 @@ from rgp_zoo.gp.stack import (
     stacked_sparse_gp_model,
     unstack_layer_params,
 )
-from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.prediction import Prediction
-from rgp_zoo.infer.rollout import check_seed_window, control_windows, narx_rollout
 from rgp_zoo.models import gp_narx
 from rgp_zoo.models.base import (
     EXECUTION_ONLY,
@@ -108,6 +106,7 @@ from rgp_zoo.models.base import (
     IncompatibleDataError,
     SVIArchitecture,
 )
+from rgp_zoo.models.rollout import check_seed_window, control_windows, narx_rollout
 
 __all__ = [
     "CMU_HIERARCHY",
@@ -648,16 +647,10 @@ class SkeletonNARX(SVIArchitecture):
             out.update(stack_layer_params(layers, f"{PREFIX}/{s}/f", sub, extra=_NOISE))
         return out
 
-    def fit(
-        self,
-        train: SequenceBatch,
-        config: Config,
-        train_config: TrainConfig,
-        *,
-        seed: int = 0,
+    def finish_fit(
+        self, fitted: FittedModel, train: SequenceBatch, config: Config
     ) -> FittedModel:
-        """SVI fit; records the channel names the joints were built from."""
-        fitted = super().fit(train, config, train_config, seed=seed)
+        """Record the channel names the joints were built from."""
         fitted.extras["y_names"] = np.asarray(train[0].y_names)
         return fitted
 

@@ -88,11 +88,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rgp_zoo.core.config import TrainConfig
+from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_windows
-from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.models.base import (
     Architecture,
     ConfigError,

@@ -20,6 +20,7 @@ from rgp_zoo.data.normalise import (
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.sysid import load_sysid
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import ConfigError, Stage, TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.models import IncompatibleDataError, get_architecture
@@ -33,7 +34,7 @@ TWO_STEPS = TrainConfig(stages=(Stage(steps=2, learning_rate=0.01),))
 @pytest.fixture(scope="module")
 def narx_short():
     train, test = toy.sine(0, length=40)
-    return NARX.fit(train, CFG, TWO_STEPS, seed=0), test[0]
+    return fit_model(NARX, train, CFG, TWO_STEPS, seed=0), test[0]
 
 
 # -- fit ---------------------------------------------------------------------------
@@ -47,16 +48,16 @@ def test_fit_on_no_sequences_says_the_data_is_empty(name, empty):
     with pytest.raises(
         DataValidationError, match=rf"{name}.fit: the training data is empty"
     ):
-        arch.fit(empty, arch.Config(), TWO_STEPS)
+        fit_model(arch, empty, arch.Config(), TWO_STEPS)
 
 
 def test_fit_on_something_that_is_not_sequences_says_what_it_got():
     with pytest.raises(
         DataValidationError, match=r"must be a SequenceBatch .* got ndarray"
     ):
-        NARX.fit(np.zeros((10, 1)), CFG, TWO_STEPS)
+        fit_model(NARX, np.zeros((10, 1)), CFG, TWO_STEPS)
     with pytest.raises(DataValidationError, match=r"batch item 0 is a ndarray"):
-        NARX.fit([np.zeros((10, 1))], CFG, TWO_STEPS)
+        fit_model(NARX, [np.zeros((10, 1))], CFG, TWO_STEPS)
 
 
 def test_fit_on_unnormalised_huge_data_is_refused_before_training():
@@ -70,7 +71,7 @@ def test_fit_on_unnormalised_huge_data_is_refused_before_training():
         r"magnitude \(median \|value\|\) 6.\d+e\+149, above the 1.34e\+148 .* "
         r"normalise the data",
     ):
-        NARX.fit(big, CFG, TWO_STEPS)
+        fit_model(NARX, big, CFG, TWO_STEPS)
     # normalised (stably, see below) the same data are fine
     (norm,) = fit_normalisers(big, "global")
     check_magnitude(normalise_batch(big, [norm])[0], "test")

@@ -12,6 +12,7 @@ import pytest
 from rgp_zoo.data import toy
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model, param_shapes
 from rgp_zoo.infer.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import IncompatibleDataError, get_architecture
@@ -26,7 +27,7 @@ Q_FACTOR = "f/q_scale_tril"
 def fitted_short() -> tuple[FittedModel, Sequence]:
     train, test = toy.sine(0, length=40)
     tc = TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
-    return ARCH.fit(train, CFG, tc, seed=0), test[0]
+    return fit_model(ARCH, train, CFG, tc, seed=0), test[0]
 
 
 def _read(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -54,7 +55,7 @@ def test_the_header_records_a_manifest_and_the_training_signature(
     header, _ = _read(save_checkpoint(tmp_path / "m", fitted))
     assert header["param_shapes"][Q_FACTOR] == [1, 8, 8]
     assert header["train_signature"] == train_signature(toy.sine(0, length=40)[0])
-    assert ARCH.param_shapes(CFG, header["train_signature"]) == {
+    assert param_shapes(ARCH, CFG, header["train_signature"]) == {
         k: v.shape for k, v in fitted.params.items()
     }
 
@@ -223,8 +224,8 @@ def test_every_svi_architecture_derives_its_fitted_shapes(name, tmp_path):
     train = SequenceBatch([train[0], train[1].slice(0, 50)])
     cfg = arch.tiny_config(train)
     one_step = TrainConfig(stages=(Stage(steps=1, learning_rate=0.01),))
-    fitted = arch.fit(train, cfg, one_step)
-    assert arch.param_shapes(cfg, fitted.train_signature) == {
+    fitted = fit_model(arch, train, cfg, one_step)
+    assert param_shapes(arch, cfg, fitted.train_signature) == {
         k: v.shape for k, v in fitted.params.items()
     }
     load_checkpoint(save_checkpoint(tmp_path / name, fitted))

@@ -11,6 +11,7 @@ import pytest
 from rgp_zoo.bench.presets import Budget, load_preset
 from rgp_zoo.data import toy
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import ConfigError, Convergence, Stage, TrainConfig
 from rgp_zoo.models import get_architecture
 from rgp_zoo.models.gp_narx import Config
@@ -49,9 +50,9 @@ def test_bad_rules_are_refused(bad: dict) -> None:
 
 def test_a_plateau_ends_the_stage_and_the_next_one_runs(problem) -> None:
     arch, train, cfg = problem
-    fixed = arch.fit(train, cfg, TrainConfig(stages=STAGES), seed=0)
+    fixed = fit_model(arch, train, cfg, TrainConfig(stages=STAGES), seed=0)
     rule = Convergence(window=50, min_gain=1e-3)
-    early = arch.fit(train, cfg, TrainConfig(stages=STAGES, convergence=rule), seed=0)
+    early = fit_model(arch, train, cfg, TrainConfig(stages=STAGES, convergence=rule), seed=0)
     assert fixed.steps_run == (600, 100)
     first, second = early.steps_run
     assert first < 600 and first % 50 == 0 and second == 100  # stage 2 runs whole
@@ -71,8 +72,8 @@ def test_a_plateau_ends_the_stage_and_the_next_one_runs(problem) -> None:
 def test_a_rule_that_never_fires_is_the_fixed_schedule(problem) -> None:
     arch, train, cfg = problem
     short = (Stage(steps=120, learning_rate=0.05),)
-    fixed = arch.fit(train, cfg, TrainConfig(stages=short), seed=3)
-    never = arch.fit(train, cfg, TrainConfig(
+    fixed = fit_model(arch, train, cfg, TrainConfig(stages=short), seed=3)
+    never = fit_model(arch, train, cfg, TrainConfig(
         stages=short, convergence=Convergence(window=50, min_gain=1e-3,
                                               min_steps=10_000)), seed=3)
     np.testing.assert_array_equal(never.elbo_trace, fixed.elbo_trace)

@@ -14,6 +14,7 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.gp.linalg import CholeskyError
 from rgp_zoo.infer import fit as fit_module
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import ConfigError, Stage, TrainConfig
 from rgp_zoo.infer.fit import DivergenceError
 from rgp_zoo.models import get_architecture
@@ -38,7 +39,7 @@ def _schedule(lr: float, steps: int = 5) -> TrainConfig:
 def test_huge_learning_rate_is_a_divergence_not_a_cholesky_error():
     # before: the eager re-evaluation of the failed step raised CholeskyError
     try:
-        ARCH.fit(_train(), CFG, _schedule(1e6), seed=0)
+        fit_model(ARCH, _train(), CFG, _schedule(1e6), seed=0)
     except DivergenceError as exc:
         err = exc
     except (CholeskyError, ValueError) as exc:  # pragma: no cover - the old bug
@@ -92,7 +93,7 @@ def test_a_failing_diagnosis_still_raises_divergence(monkeypatch):
     with pytest.raises(
         DivergenceError, match=r"could not be fully diagnosed: CholeskyError"
     ) as err:
-        ARCH.fit(_train(), CFG, _schedule(1e6), seed=0)
+        fit_model(ARCH, _train(), CFG, _schedule(1e6), seed=0)
     assert err.value.learning_rate == 1e6 and err.value.step >= 1
 
 
@@ -101,7 +102,7 @@ def test_a_huge_outlier_is_named_in_the_divergence():
     y = toy.sine(0)[0][0].y[:40].copy()
     y[30] = 1e200  # squares to inf: the ELL is -inf at step 0
     with pytest.raises(DivergenceError, match=r"holds values up to 1e\+200") as err:
-        ARCH.fit(_train(y), CFG, _schedule(0.01, steps=2), seed=0)
+        fit_model(ARCH, _train(y), CFG, _schedule(0.01, steps=2), seed=0)
     assert err.value.step == 0 and math.isnan(err.value.last_finite_elbo)
 
 

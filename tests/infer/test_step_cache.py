@@ -9,6 +9,7 @@ import pytest
 
 from rgp_zoo.data import toy
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import step_cache_info
 from rgp_zoo.models import get_architecture
@@ -49,18 +50,18 @@ def test_second_fit_compiles_nothing(compile_count):
         batch_size=16,
     )
     before = step_cache_info()
-    a = arch.fit(train, cfg, tc, seed=0)
+    a = fit_model(arch, train, cfg, tc, seed=0)
     first = compile_count[0]
     assert first >= 1
-    b = arch.fit(train, cfg, tc, seed=1)  # another seed
-    c = arch.fit(other, cfg, tc, seed=2)  # other data values, same shapes
+    b = fit_model(arch, train, cfg, tc, seed=1)  # another seed
+    c = fit_model(arch, other, cfg, tc, seed=2)  # other data values, same shapes
     assert compile_count[0] == first, "a repeat fit of the same shapes recompiled"
     after = step_cache_info()
     assert after["hits"] >= before["hits"] + 2
     assert not np.array_equal(a.elbo_trace, b.elbo_trace)
     assert np.all(np.isfinite(c.elbo_trace))
     # a new batch size is a new shape: it compiles (once)
-    arch.fit(train, cfg, TrainConfig(stages=tc.stages, batch_size=8), seed=0)
+    fit_model(arch, train, cfg, TrainConfig(stages=tc.stages, batch_size=8), seed=0)
     assert compile_count[0] > first
 
 
@@ -71,9 +72,9 @@ def test_cached_step_gives_the_same_trace_as_a_fresh_one():
     train, _ = toy.toy_control(1, n_train=1, n_test=1, length=60)
     cfg = Config(lag_y=2, lag_u=1, gp=SparseGPConfig(num_inducing=6))
     tc = TrainConfig(stages=(Stage(steps=10, learning_rate=0.02),), batch_size=16)
-    warm = arch.fit(train, cfg, tc, seed=4)
-    again = arch.fit(train, cfg, tc, seed=4)  # cache hit
+    warm = fit_model(arch, train, cfg, tc, seed=4)
+    again = fit_model(arch, train, cfg, tc, seed=4)  # cache hit
     clear_step_cache()
-    cold = arch.fit(train, cfg, tc, seed=4)
+    cold = fit_model(arch, train, cfg, tc, seed=4)
     np.testing.assert_array_equal(warm.elbo_trace, again.elbo_trace)
     np.testing.assert_array_equal(warm.elbo_trace, cold.elbo_trace)

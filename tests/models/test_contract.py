@@ -13,6 +13,7 @@ import pytest
 from numpyro import handlers
 
 from rgp_zoo.data import SequenceBatch, toy
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import minibatch, n_units
 from rgp_zoo.models import (
@@ -69,8 +70,8 @@ def test_fit_predict_shapes_and_determinism(name):
     arch = get_architecture(name)
     train, test = _data(arch)
     cfg = arch.tiny_config(train)
-    a = arch.fit(train, cfg, TINY_TRAIN, seed=0)
-    b = arch.fit(train, cfg, TINY_TRAIN, seed=0)
+    a = fit_model(arch, train, cfg, TINY_TRAIN, seed=0)
+    b = fit_model(arch, train, cfg, TINY_TRAIN, seed=0)
     assert np.all(np.isfinite(a.elbo_trace))
     np.testing.assert_array_equal(a.elbo_trace, b.elbo_trace)
     seq = test[0]

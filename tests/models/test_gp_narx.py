@@ -8,6 +8,7 @@ from jitted import elbo_loss
 
 from rgp_zoo.data import WindowError, toy
 from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
 from rgp_zoo.models.gp_narx import Config
@@ -38,13 +39,13 @@ def test_same_seed_same_numbers():
     train, test = toy.toy_control(0, n_train=1, n_test=1, length=60)
     cfg = Config(lag_y=2, lag_u=2, gp=SparseGPConfig(num_inducing=8))
     tc = TrainConfig(stages=(Stage(steps=30, learning_rate=0.02),), batch_size=16)
-    a = arch.fit(train, cfg, tc, seed=3)
-    b = arch.fit(train, cfg, tc, seed=3)
+    a = fit_model(arch, train, cfg, tc, seed=3)
+    b = fit_model(arch, train, cfg, tc, seed=3)
     np.testing.assert_array_equal(a.elbo_trace, b.elbo_trace)
     pa = a.predict(test[0], seed_length=5, num_paths=7, seed=4)
     pb = b.predict(test[0], seed_length=5, num_paths=7, seed=4)
     np.testing.assert_array_equal(pa.samples, pb.samples)
-    c = arch.fit(train, cfg, tc, seed=5)
+    c = fit_model(arch, train, cfg, tc, seed=5)
     assert not np.array_equal(a.elbo_trace, c.elbo_trace)
 
 
@@ -59,7 +60,7 @@ def test_minibatch_elbo_is_scaled_to_the_full_data():
     data = arch.training_data(train, cfg)
     n = 4 * (data["X"].shape[0] // 4)
     data = {k: v[:n] for k, v in data.items()}
-    fitted = arch.fit(train, cfg, TrainConfig(stages=(Stage(steps=5, learning_rate=0.01),)))
+    fitted = fit_model(arch, train, cfg, TrainConfig(stages=(Stage(steps=5, learning_rate=0.01),)))
     params = {k: np.asarray(v) for k, v in fitted.params.items()}
     loss = TraceMeanField_ELBO()
     key = jax.random.PRNGKey(0)
@@ -80,7 +81,7 @@ def test_controls_drive_the_rollout():
     arch = get_architecture("gp_narx")
     train, test = toy.toy_control(0, n_train=2, n_test=1, length=100)
     cfg = Config(lag_y=2, lag_u=2, gp=SparseGPConfig(num_inducing=15))
-    fitted = arch.fit(train, cfg, TrainConfig(stages=(Stage(steps=300, learning_rate=0.03),)))
+    fitted = fit_model(arch, train, cfg, TrainConfig(stages=(Stage(steps=300, learning_rate=0.03),)))
     seq = test[0]
     pred = fitted.predict(seq, seed_length=10, num_paths=50, seed=0)
     mse_model = np.mean((pred.mean[10:] - seq.y[10:]) ** 2)
@@ -122,14 +123,14 @@ def test_lag_longer_than_sequence():
     arch = get_architecture("gp_narx")
     train, _ = toy.sine(0, length=10)
     with pytest.raises(WindowError, match="too short for lags L_y=20"):
-        arch.fit(train, Config(lag_y=20), TrainConfig(stages=(Stage(steps=1, learning_rate=0.1),)))
+        fit_model(arch, train, Config(lag_y=20), TrainConfig(stages=(Stage(steps=1, learning_rate=0.1),)))
 
 
 def test_control_lag_without_controls():
     arch = get_architecture("gp_narx")
     train, _ = toy.sine(0)
     with pytest.raises(IncompatibleDataError, match="needs a control input"):
-        arch.fit(train, Config(lag_y=2, lag_u=1),
+        fit_model(arch, train, Config(lag_y=2, lag_u=1),
                  TrainConfig(stages=(Stage(steps=1, learning_rate=0.1),)))
 
 

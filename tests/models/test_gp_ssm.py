@@ -13,6 +13,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.data import Sequence, SequenceBatch, WindowError, toy
 from rgp_zoo.data.toy import _smooth_random_control
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
 from rgp_zoo.models.gp_ssm import Config
@@ -46,8 +47,8 @@ def test_recovers_the_kink_transition():
         gp=SparseGPConfig(num_inducing=20),
         encoder=EncoderConfig(hidden=(16,), window=1),
     )
-    fitted = ARCH.fit(
-        SequenceBatch([Sequence(y[:, None])]),
+    fitted = fit_model(
+        ARCH, SequenceBatch([Sequence(y[:, None])]),
         cfg,
         TrainConfig(stages=(Stage(steps=600, learning_rate=0.02),), batch_size=64),
         seed=0,
@@ -89,8 +90,8 @@ def test_free_simulation_tracks_a_linear_system():
         gp=SparseGPConfig(num_inducing=15),
         encoder=EncoderConfig(hidden=(16,), window=5),
     )
-    fitted = ARCH.fit(
-        train,
+    fitted = fit_model(
+        ARCH, train,
         cfg,
         TrainConfig(stages=(Stage(steps=800, learning_rate=0.01),), batch_size=16),
         seed=0,
@@ -168,8 +169,8 @@ def test_bad_data():
     ):
         ARCH.training_data(short, Config(latent_dim=1))
     cfg = ARCH.tiny_config(train)
-    fitted = ARCH.fit(
-        train, cfg, TrainConfig(stages=(Stage(steps=2, learning_rate=0.01),))
+    fitted = fit_model(
+        ARCH, train, cfg, TrainConfig(stages=(Stage(steps=2, learning_rate=0.01),))
     )
     seq = test[0]
     wide = Sequence(seq.y, np.concatenate([seq.u, seq.u], axis=1), name="wide")

@@ -12,6 +12,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.data import Sequence, SequenceBatch, WindowError, toy
 from rgp_zoo.data.toy import _smooth_random_control
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import DivergenceError
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
@@ -97,7 +98,7 @@ SINE_TRAIN = TrainConfig(
 @pytest.fixture(scope="module")
 def latent_sine():
     train, test = toy.sine(0)
-    return ARCH.fit(train, SINE_CONFIG, SINE_TRAIN, seed=0), test
+    return fit_model(ARCH, train, SINE_CONFIG, SINE_TRAIN, seed=0), test
 
 
 def test_continues_the_thesis_sine(latent_sine):
@@ -176,8 +177,8 @@ def test_linear_gaussian_system_one_step_predictive():
         recognition=RecognitionConfig(kind="window", window=10, hidden=(32,)),
         encoder=EncoderConfig(hidden=(32,), window=1),
     )
-    fitted = ARCH.fit(
-        train, cfg, TrainConfig(stages=(Stage(steps=1500, learning_rate=0.01),))
+    fitted = fit_model(
+        ARCH, train, cfg, TrainConfig(stages=(Stage(steps=1500, learning_rate=0.01),))
     )
     a, b = _linear_weights(fitted, "f", cfg.transition)
     (c,) = _linear_weights(fitted, "g", cfg.emission)
@@ -324,7 +325,7 @@ def test_diverging_run_names_the_expected_log_likelihood():
     with pytest.raises(
         DivergenceError, match=r"non-finite ELBO terms: \['ell_y'\]"
     ) as err:
-        ARCH.fit(bad, cfg, TrainConfig(stages=(Stage(steps=2, learning_rate=0.01),)))
+        fit_model(ARCH, bad, cfg, TrainConfig(stages=(Stage(steps=2, learning_rate=0.01),)))
     assert err.value.bad_terms == ["ell_y"]
 
 
@@ -343,8 +344,8 @@ def test_stacked_layers_fit_and_predict():
         recognition=RecognitionConfig(hidden=(4,)),
         encoder=EncoderConfig(hidden=(4,)),
     )
-    fitted = ARCH.fit(
-        train, cfg, TrainConfig(stages=(Stage(steps=5, learning_rate=0.01),))
+    fitted = fit_model(
+        ARCH, train, cfg, TrainConfig(stages=(Stage(steps=5, learning_rate=0.01),))
     )
     assert "layer2/recognition$params/out/kernel" in fitted.params
     pred = fitted.predict(test[0], seed_length=5, horizon=10, num_paths=3, seed=0)
@@ -405,7 +406,7 @@ def test_control_to_emission_fits_a_direct_control_map():
     tc = TrainConfig(stages=(Stage(steps=200, learning_rate=0.02),))
     mse = {}
     for on in (True, False):
-        fitted = ARCH.fit(train, _direct_control_config(on), tc, seed=0)
+        fitted = fit_model(ARCH, train, _direct_control_config(on), tc, seed=0)
         pred = fitted.predict(test, seed_length=5, num_paths=10, seed=1)
         mse[on] = float(np.mean((pred.mean[5:] - test.y[5:]) ** 2))
     assert mse[True] < 0.1, mse
@@ -430,7 +431,7 @@ def test_control_to_emission_shapes_and_predict(observation_history):
         encoder=EncoderConfig(hidden=(4,)),
     )
     tc = TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
-    fitted = ARCH.fit(train, cfg, tc, seed=0)
+    fitted = fit_model(ARCH, train, cfg, tc, seed=0)
     d_g = 2 * 2 + cfg.y_lags * D_y + 2 * D_u  # [h̄_t, ȳ_{t−1}, ū_t]
     assert fitted.params["g/Z"].shape[-1] == d_g
     assert fitted.params["f/Z"].shape[-1] == 2 * 2 + 2 * D_u  # f is unchanged

@@ -7,6 +7,7 @@ import pytest
 
 from rgp_zoo.data import Sequence, SequenceBatch
 from rgp_zoo.data.normalise import fit_normalisers
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
 from rgp_zoo.models.mixed import (
@@ -35,7 +36,7 @@ def two_speed_model():
     cfg = Config(base="gp_narx", classes=("slow", "fast"),
                  base_config={"lag_y": 10, "lag_u": 1, "gp": {"num_inducing": 30}})
     tc = TrainConfig(stages=(Stage(steps=800, learning_rate=0.03),))
-    return get_architecture("mixed").fit(train, cfg, tc, seed=0)
+    return fit_model(get_architecture("mixed"), train, cfg, tc, seed=0)
 
 
 @pytest.mark.slow  # known answer on the 800-step two_speed_model fit

@@ -13,6 +13,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.data import toy
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
 from rgp_zoo.models.base import config_from_dict, config_to_dict
@@ -207,7 +208,7 @@ def test_single_joint_reduces_to_gp_narx(coupling, estimator):
     X, Y = ARCH.joint_windows(data, 0)
     np.testing.assert_array_equal(X, ndata["X"])
     np.testing.assert_array_equal(Y, ndata["Y"])
-    fitted = NARX.fit(train, ncfg, SHORT, seed=0)  # non-trivial params
+    fitted = fit_model(NARX, train, ncfg, SHORT, seed=0)  # non-trivial params
     params = {k: np.asarray(v) for k, v in fitted.params.items()}
     st = ARCH.structure(train[0].y_names, cfg)
     mine = ARCH.stack_joint_params({"arm": params}, st, cfg, train[0].D_u)
@@ -229,7 +230,7 @@ def test_single_joint_reduces_to_gp_narx(coupling, estimator):
 def test_elbo_is_the_sum_of_per_joint_gp_narx_elbos(toy_data):
     train, _ = toy_data
     cfg = _cfg("parent_and_root")
-    fitted = ARCH.fit(train, cfg, SHORT, seed=0)
+    fitted = fit_model(ARCH, train, cfg, SHORT, seed=0)
     data = ARCH.training_data(train, cfg)
     n = ARCH.joint_windows(data, 0)[0].shape[0]
     elbo = TraceMeanField_ELBO()
@@ -279,7 +280,7 @@ def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(
                                        else ((0, 2), (1,)))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        fitted = ARCH.fit(train, cfg, SHORT, seed=0)
+        fitted = fit_model(ARCH, train, cfg, SHORT, seed=0)
     data = ARCH.training_data(train, cfg)
     n = ARCH.joint_windows(data, 0)[0].shape[0]
     key = jax.random.PRNGKey(0)
@@ -308,7 +309,7 @@ def test_joints_of_mixed_sizes_train_without_warnings_and_sum_their_elbos(
 def fitted_v1_v2(toy_data):
     train, _ = toy_data
     return {
-        c: ARCH.fit(train, _cfg(c), SHORT, seed=0) for c in ("independent", "parent")
+        c: fit_model(ARCH, train, _cfg(c), SHORT, seed=0) for c in ("independent", "parent")
     }
 
 
@@ -365,7 +366,7 @@ def test_rollout_windows_match_the_training_windows(toy_data):
         min_noise=0.0,
         gp=dataclasses.replace(TINY_GP, jitter=1e-12),
     )
-    fitted = ARCH.fit(train, cfg, SHORT, seed=0)
+    fitted = fit_model(ARCH, train, cfg, SHORT, seed=0)
     seq, s = test[0], 10
     st, d_u, joints = _joint_views(fitted)
     for joint in ("x1", "x2"):
@@ -458,8 +459,8 @@ def test_cmu_walk_smoke(shared_data):
         ds.train, fit_normalisers(ds.train, "per_sequence", normalise_u=False)
     )
     cfg = Config(lag_y=2, lag_u=2, coupling="parent_and_root", gp=TINY_GP)
-    fitted = ARCH.fit(
-        train, cfg, TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
+    fitted = fit_model(
+        ARCH, train, cfg, TrainConfig(stages=(Stage(steps=3, learning_rate=0.01),))
     )
     assert np.all(np.isfinite(fitted.elbo_trace))
     st = ARCH.structure(train[0].y_names, cfg)
@@ -491,7 +492,7 @@ def test_minibatches_take_the_same_windows_of_every_stack(toy_data):
     for k, v in data.items():
         want = v[:, idx] if k.split("/")[0] in ("X", "Y") else v
         np.testing.assert_array_equal(batch[k], want, err_msg=k)
-    assert np.all(np.isfinite(ARCH.fit(train, cfg, tc, seed=0).elbo_trace))
+    assert np.all(np.isfinite(fit_model(ARCH, train, cfg, tc, seed=0).elbo_trace))
 
 
 def test_stacks_is_execution_only():

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from rgp_zoo.data.mocap.errors import MocapFormatError
+from rgp_zoo.data.mocap.kinematics import forward_kinematics
 from rgp_zoo.data.mocap.textio import parse_number, read_text, strip_bom
 
 __all__ = [
@@ -228,8 +229,6 @@ class Skeleton:
             :attr:`joint_names` order (the root, then each bone's distal end).
 
         """
-        from rgp_zoo.data.mocap.kinematics import forward_kinematics
-
         return forward_kinematics(self, values, bone_order=bone_order, degrees=degrees)
 
     def __repr__(self) -> str:

@@ -20,14 +20,46 @@ of bone ``j``. World Y is up (CMU). Cost: O(T·J) 3×3 products, vectorised over
 from __future__ import annotations
 
 from collections.abc import Sequence as SequenceABC
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from rgp_zoo.data.mocap.asf import Skeleton
+__all__ = ["SkeletonLike", "bone_lengths", "euler_matrices", "forward_kinematics"]
 
-__all__ = ["bone_lengths", "euler_matrices", "forward_kinematics"]
+
+class SkeletonLike(Protocol):
+    """What forward kinematics reads of a skeleton.
+
+    :class:`rgp_zoo.data.mocap.asf.Skeleton` is one (its
+    :meth:`~rgp_zoo.data.mocap.asf.Skeleton.forward_kinematics` calls
+    :func:`forward_kinematics`, so this module does not import it back).
+    """
+
+    name: str
+    units: dict[str, Any]
+    #: the root segment: ``orientation``, ``axis``, ``dof``, ``position``
+    root: Any
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:  # noqa: D102
+        ...
+
+    @property
+    def parents(self) -> dict[str, str]:  # noqa: D102
+        ...
+
+    @property
+    def parent_index(self) -> np.ndarray:  # noqa: D102
+        ...
+
+    def bone(self, name: str) -> Any:
+        """The bone ``name``: ``axis``, ``axis_order``, ``dof``, ``offset``."""
+        ...
+
+    def channel_layout(  # noqa: D102
+        self, bone_order: SequenceABC[str] | None = None
+    ) -> tuple[tuple[str, str], ...]: ...
+
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -64,7 +96,7 @@ def euler_matrices(angles: np.ndarray, order: str) -> np.ndarray:
 
 
 def forward_kinematics(
-    skeleton: Skeleton,
+    skeleton: SkeletonLike,
     values: np.ndarray,
     *,
     bone_order: SequenceABC[str] | None = None,
@@ -130,7 +162,7 @@ def forward_kinematics(
     return out[0] if single else out
 
 
-def bone_lengths(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
+def bone_lengths(skeleton: SkeletonLike, positions: np.ndarray) -> np.ndarray:
     """Distances ``(T, J-1)`` between each bone's end and its parent's (ASF units)."""
     p = np.asarray(positions)
     par = skeleton.parent_index[1:]
