@@ -28,7 +28,7 @@ from perf_svi import (  # noqa: E402
 
 from perf_latent import NARX_LABEL  # noqa: E402
 
-from rgp_zoo.infer.packing import PACK_MAX_SIZE  # noqa: E402
+from rgp_zoo._fast.packing import PACK_MAX_SIZE  # noqa: E402
 
 #: the packing limit as the page writes it ("64 Ki")
 _PACKED_LIMIT = f"{PACK_MAX_SIZE // 1024} Ki"

@@ -283,7 +283,7 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
     Four programs are compiled ahead of time from the same inputs: the loss
     (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, the
     whole step (gradient and Adam over the packed parameter state,
-    :mod:`rgp_zoo.infer.packing`) and the same step with nothing packed (Adam
+    :mod:`rgp_zoo._fast.packing`) and the same step with nothing packed (Adam
     over every parameter array on its own). Only the XLA compile is timed (the
     trace and lowering before it are not). Then the two steps run in interleaved
     rounds (:func:`_interleaved_ms`). Returns one dict per row: ``label``,

@@ -4,7 +4,7 @@ A function that draws noise of the latent RGP's shapes (the initial window
 ``(B, L, D)``, the recursion ``(T, B, D)``, q(u) of f ``(D, M)`` and of g
 ``(P, M)``) and sums a nonlinear function of each is compiled ahead of time with
 the draws written two ways: ``jax.random.normal(key, shape)``, and
-:func:`rgp_zoo.noise.standard_normal` (one flat draw of ``prod(shape)`` values,
+:func:`rgp_zoo._fast.noise.standard_normal` (one flat draw of ``prod(shape)`` values,
 reshaped). They give identical values (partitionable threefry); only XLA's compile
 differs. Each form is lowered afresh and compiled ``--reps`` times, interleaved,
 after one warm-up round (only the compile is timed); the table gives the median
@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rgp_zoo.noise import standard_normal
+from rgp_zoo._fast.noise import standard_normal
 
 #: the latent RGP's noise shapes at the thesis sizes (B = 10, L = 20, D = 2, T = 50,
 #: M = 100, P = 62)

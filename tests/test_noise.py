@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rgp_zoo.noise import standard_normal
+from rgp_zoo._fast.noise import standard_normal
 
 
 @pytest.mark.parametrize("shape", [(), (1,), (10, 20, 2), (256,), (62, 100),

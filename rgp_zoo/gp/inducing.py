@@ -27,19 +27,17 @@ import math
 
 import jax
 import jax.numpy as jnp
-from numpyro.distributions import Distribution, Independent, MultivariateNormal, Normal
-from numpyro.distributions import constraints
-from numpyro.distributions.kl import kl_divergence
-from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
-
-from rgp_zoo.gp.linalg import (
-    diagonal,
-    place_strict_lower,
-    solve_lower,
-    strict_lower,
-    triangular_inverse,
+from numpyro.distributions import (
+    Distribution,
+    Independent,
+    MultivariateNormal,
+    Normal,
+    constraints,
 )
-from rgp_zoo.noise import standard_normal
+from numpyro.distributions.kl import kl_divergence
+
+from rgp_zoo._fast import SoftplusTrilTransform, softplus_tril, standard_normal
+from rgp_zoo.gp.linalg import diagonal, solve_lower, triangular_inverse
 
 __all__ = [
     "InducingPosterior",
@@ -53,43 +51,6 @@ __all__ = [
 ]
 
 Q_FAMILIES = ("full", "mean_field", "low_rank")
-
-
-class _SoftplusTril(type(constraints.softplus_lower_cholesky)):
-    """NumPyro's ``softplus_lower_cholesky``, bijected by :class:`SoftplusTrilTransform`."""
-
-
-#: the constraint of the ``full`` family's ``q_scale_tril`` (lower-triangular,
-#: positive diagonal): NumPyro's ``softplus_lower_cholesky`` with its transform
-#: written without scatter
-softplus_tril = _SoftplusTril()
-
-
-class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
-    """NumPyro's ``SoftplusLowerCholeskyTransform``, the same map on the same
-    unconstrained layout (``(..., n(n+1)/2)``: the ``n(n−1)/2`` entries below the
-    diagonal row by row, then the ``n`` diagonal entries before the softplus),
-    placed and read back by gathers (:func:`~rgp_zoo.gp.linalg.place_strict_lower`,
-    :func:`~rgp_zoo.gp.linalg.strict_lower`, :func:`~rgp_zoo.gp.linalg.diagonal`),
-    so that neither direction nor their reverse passes scatter.
-    """
-
-    codomain = softplus_tril
-
-    def __call__(self, x: jax.Array) -> jax.Array:
-        n = round((math.sqrt(1 + 8 * x.shape[-1]) - 1) / 2)
-        diag = jax.nn.softplus(x[..., -n:])
-        return place_strict_lower(x[..., :-n], n) + diag[..., None] * jnp.eye(
-            n, dtype=x.dtype)
-
-    def _inverse(self, y: jax.Array) -> jax.Array:
-        d = diagonal(y)  # softplus⁻¹ below
-        return jnp.concatenate([strict_lower(y), d + jnp.log(-jnp.expm1(-d))], axis=-1)
-
-
-@biject_to.register(_SoftplusTril)
-def _softplus_tril_transform(constraint: _SoftplusTril) -> SoftplusTrilTransform:
-    return SoftplusTrilTransform()
 
 
 class InducingPosterior(Distribution):

@@ -49,6 +49,7 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.distributions import constraints
 
+from rgp_zoo._fast import warn_batched_cholesky_hazard
 from rgp_zoo.gp.conditional import conditional, projected_moments, summed_moments
 from rgp_zoo.gp.inducing import (
     Q_FAMILIES,
@@ -306,32 +307,6 @@ def projected_source(
     return u, None, None
 
 
-_SCHEDULER_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
-
-
-def _warn_batched_cholesky_hazard(d_out: int) -> None:
-    """Warn (at trace time) about jaxlib 0.10's hang with batched Choleskys on CPU.
-
-    The reverse pass of a batched Cholesky + triangular solve (one kernel matrix per
-    output) hangs on repeated calls under XLA's concurrency-optimised CPU scheduler
-    (``benchmarks/repro_batched_cholesky_hang.py``, ``docs/performance.md``).
-    """
-    import os
-    import warnings
-
-    if (d_out > 2 and jax.__version__.startswith("0.10.")
-            and jax.default_backend() == "cpu"
-            and _SCHEDULER_FIX not in os.environ.get("XLA_FLAGS", "")):
-        warnings.warn(
-            f"one kernel matrix per output ({d_out} Choleskys in a batch) can hang "
-            f"jaxlib {jax.__version__} on CPU after the first step; set "
-            f"XLA_FLAGS={_SCHEDULER_FIX} before JAX starts (or share the kernel and "
-            "Z). See docs/performance.md.",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-
-
 def _kernel_blocks(
     X: jax.Array, Z: jax.Array, variance: jax.Array, lengthscale: jax.Array,
     config: SparseGPConfig, d_out: int,
@@ -339,7 +314,7 @@ def _kernel_blocks(
     """``Kzz (Pk, M, M)`` (no jitter), ``Kzx (Pk, M, N)``, ``kxx (Pk, N)``."""
     kernel = get_kernel(config.kernel)
     if config.kernel_batch:
-        _warn_batched_cholesky_hazard(d_out)
+        warn_batched_cholesky_hazard(d_out)
     if not config.kernel_batch:
         Kzz = kernel(Z, Z, variance, lengthscale)[None]
         Kzx = kernel(Z, X, variance, lengthscale)[None]

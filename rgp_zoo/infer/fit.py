@@ -6,8 +6,9 @@ host (one permutation per epoch, seeded) and gathered on the device inside the s
 the training arrays are an argument of the step, not a constant baked into it, so
 the compiled step is cached across fits of the same architecture, config and data
 shapes (seeds, tests, benchmark tasks). The step's parameter state is packed
-(:mod:`rgp_zoo.infer.packing`: the small arrays in one vector, which the optimiser
-updates as one) and, with the optimiser state, donated.
+(:mod:`rgp_zoo._fast.packing`: the small arrays in one vector, which the optimiser
+updates as one) and, with the optimiser state, donated. Caching, packing and the
+key pool are CPU tuning behind the switch of :mod:`rgp_zoo._fast`.
 
 Training data are arrays with one axis per minibatched unit (the architecture's
 ``batch_axis``: axis 0 unless it says otherwise); entries without one (masks,
@@ -17,7 +18,6 @@ layouts) are held whole by every minibatch.
 from __future__ import annotations
 
 import time
-from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -30,10 +30,9 @@ from numpyro.infer import SVI, TraceMeanField_ELBO
 from numpyro.infer.util import transform_fn
 from numpyro.optim import optax_to_numpyro
 
+from rgp_zoo._fast import CompiledCache, ParamPacking, pack_limit, site_keys
 from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.keys import KeyPool, pooled_keys
-from rgp_zoo.infer.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.models.base import (
     FittedModel,
     as_training_batch,
@@ -265,21 +264,20 @@ class SVISetup:
 # Compiled steps keyed on everything the step closes over (architecture, config,
 # n_total, ELBO and optimiser options, x64); shapes are handled by jit's own cache,
 # so a second fit of the same architecture/config/data shapes compiles nothing.
-_STEP_CACHE: OrderedDict[tuple, tuple[Any, ...]] = OrderedDict()
-_STEP_CACHE_SIZE = 32
-_STEP_CACHE_STATS = {"hits": 0, "misses": 0}
+_STEP_CACHE = CompiledCache(32)
+#: jitted SVI initialisations by what they close over (see :func:`_initial_state`)
+_INIT_CACHE = CompiledCache(32)
 
 
 def step_cache_info() -> dict[str, int]:
     """``{"hits", "misses", "size"}`` of the compiled-step cache of :func:`fit_svi`."""
-    return dict(_STEP_CACHE_STATS, size=len(_STEP_CACHE))
+    return _STEP_CACHE.info()
 
 
 def clear_step_cache() -> None:
     """Forget every cached step and initialisation (the next fit compiles again)."""
     _INIT_CACHE.clear()
     _STEP_CACHE.clear()
-    _STEP_CACHE_STATS.update(hits=0, misses=0)
 
 
 def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
@@ -288,15 +286,6 @@ def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
     """A hashable key of what the step closes over, or ``None`` (then no caching)."""
     return _hashable_key(arch, config, train_config, n_total, full_batch,
                          train_config.clip_norm, packing, tuple(sorted(axes.items())))
-
-
-def _remember(cache: OrderedDict, key: tuple, value: Any) -> None:
-    """Store ``value`` as the most recent entry, dropping the oldest beyond
-    ``_STEP_CACHE_SIZE``."""
-    cache[key] = value
-    cache.move_to_end(key)
-    while len(cache) > _STEP_CACHE_SIZE:
-        cache.popitem(last=False)
 
 
 def _hashable_key(
@@ -324,15 +313,15 @@ def svi_loss(
     :class:`SVISetup`; the value is ``elbo``'s loss (the negative ELBO scaled to
     ``n_total``; per site when ``elbo.sum_sites`` is false), averaged over
     ``elbo.num_particles`` particles. Each particle's model and guide take their
-    keys from one :class:`~rgp_zoo.infer.keys.KeyPool` of the particle's key (one
+    keys through :func:`rgp_zoo._fast.site_keys` of the particle's key (tuned: one
     split for all sites instead of NumPyro's split per site).
     """
     single = TraceMeanField_ELBO(sum_sites=elbo.sum_sites)
 
     def particle_loss(params, k, batch):  # noqa: ANN001, ANN202
-        pool = KeyPool(k)
+        keyed = site_keys(k)
         return single.loss(
-            k, params, pooled_keys(arch.model, pool), pooled_keys(arch.guide, pool),
+            k, params, keyed(arch.model), keyed(arch.guide),
             batch, config=config, n_total=n_total,
         )
 
@@ -377,10 +366,6 @@ def _build_step(
     return jax.jit(step, donate_argnums=(0, 1)), elbo, tx
 
 
-#: jitted SVI initialisations by what they close over (see :func:`_initial_state`)
-_INIT_CACHE: OrderedDict[tuple, tuple[SVI, Callable[..., Any]]] = OrderedDict()
-
-
 def _initial_state(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, key: jax.Array,
     batch: dict[str, jax.Array], init_params: dict[str, jax.Array] | None,
@@ -388,13 +373,12 @@ def _initial_state(
     """NumPyro's initial unconstrained params and the param sites' transforms.
 
     ``SVI.init`` runs model and guide once, eagerly: every operation is compiled on
-    its own (the skeleton GP-NARX at thesis sizes: 368 small XLA programs, 11.5 of
-    its 15.9 s set-up). Here the initialisation is one jitted program, cached like
-    the step; when a transform holds a traced value (a constraint whose bounds the
+    its own. Here the initialisation is one jitted program, cached like the step
+    (:mod:`rgp_zoo._fast.cache`); when a transform holds a traced value (a constraint whose bounds the
     model computes), it is run eagerly instead.
     """
     svi_key = _hashable_key(arch, config, train_config, n_total)
-    cached = _INIT_CACHE.get(svi_key) if svi_key is not None else None
+    cached = _INIT_CACHE.get(svi_key)
     if cached is None:
         svi = SVI(
             arch.model, arch.guide, optax_to_numpyro(optax.identity()),
@@ -414,13 +398,13 @@ def _initial_state(
         state = svi.init(key, batch, init_params=init_params)
         return svi.optim.get_params(state.optim_state), svi.constrain_fn.args[0]
     if svi_key is not None:
-        _remember(_INIT_CACHE, svi_key, cached)
+        _INIT_CACHE.remember(svi_key, cached)
     return uparams, transforms
 
 
 def prepare_svi(
     arch: Any, data_np: dict[str, np.ndarray], config: Any, train_config: TrainConfig,
-    *, seed: int = 0, max_packed_size: int = PACK_MAX_SIZE,
+    *, seed: int = 0, max_packed_size: int | None = None,
 ) -> SVISetup:
     """Initial state and the (cached) compiled step of SVI on ``data_np``.
 
@@ -433,7 +417,7 @@ def prepare_svi(
         seed: PRNG seed of the initialisation.
         max_packed_size: parameter arrays of at most this many elements are
             packed into the one vector the optimiser updates (0: none, every
-            array updated on its own; :mod:`rgp_zoo.infer.packing`).
+            array updated on its own; default :func:`rgp_zoo._fast.pack_limit`).
     """
     axes = {k: arch.batch_axis(k) for k in data_np}
     n_total = n_units(data_np, axes)
@@ -449,21 +433,17 @@ def prepare_svi(
     }
     uparams, transforms = _initial_state(arch, config, train_config, n_total, init_key,
                                          init_batch, init_params or None)
-    packing = ParamPacking.of(uparams, max_packed_size)
+    packing = ParamPacking.of(uparams, pack_limit(max_packed_size))
     cache_key = _cache_key(arch, config, train_config, n_total, full_batch, packing,
                            axes)
-    cached = _STEP_CACHE.get(cache_key) if cache_key is not None else None
+    cached = _STEP_CACHE.get(cache_key)
     if cached is not None:
-        _STEP_CACHE.move_to_end(cache_key)
-        _STEP_CACHE_STATS["hits"] += 1
         step, elbo, tx = cached
     else:
         step, elbo, tx = _build_step(
             arch, config, train_config, n_total, full_batch, packing, axes
         )
-        if cache_key is not None:
-            _STEP_CACHE_STATS["misses"] += 1
-            _remember(_STEP_CACHE, cache_key, (step, elbo, tx))
+        _STEP_CACHE.put(cache_key, (step, elbo, tx))
     state = packing.pack(uparams)
     return SVISetup(
         step=step, state=state, packing=packing, opt_state=tx.init(state), data=data,

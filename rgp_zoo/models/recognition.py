@@ -82,7 +82,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 
-from rgp_zoo.noise import standard_normal
+from rgp_zoo._fast import gru_states, recurrence, split_mlp, standard_normal
 
 __all__ = [
     "RECOGNITION_KINDS",
@@ -368,19 +368,7 @@ class StepNetwork:
     def __call__(self, window: jax.Array, projected: jax.Array) -> jax.Array:
         """``(…, 2 d_h)`` from ``window (…, d_window)`` and its step's projection."""
         kernel_h, later = self.recurrent_weights()
-        return _split_mlp(kernel_h, later, window, projected)[0]
-
-
-def _split_mlp(
-    kernel_h: jax.Array, later: tuple, window: jax.Array, projected: jax.Array
-) -> tuple[jax.Array, list[jax.Array]]:
-    """The split MLP's output and its hidden activations (:class:`StepNetwork`)."""
-    x = window @ kernel_h + projected
-    acts = []
-    for kernel, bias in later:
-        acts.append(jnp.tanh(x))
-        x = acts[-1] @ kernel + bias
-    return x, acts
+        return split_mlp(kernel_h, later, window, projected)[0]
 
 
 def step_network(
@@ -474,76 +462,8 @@ def backward_gru(params: Mapping[str, Any], x: jax.Array, mask: jax.Array) -> ja
     w_h = jnp.concatenate([cell[g]["kernel"] for g in ("hr", "hz", "hn")], axis=1)
     b_hn = cell["hn"]["bias"]
     projected = jnp.swapaxes(x @ w_in + b_in, 0, 1)  # (T, B, 3H)
-    states = _gru_states(projected, w_h, b_hn, jnp.swapaxes(mask > 0, 0, 1))
+    states = gru_states(projected, w_h, b_hn, jnp.swapaxes(mask > 0, 0, 1))
     return jnp.swapaxes(states, 0, 1)
-
-
-def _gru_scan(projected, w_h, b_hn, mask):  # noqa: ANN001, ANN202
-    """The reverse scan; per step the state and the residuals the reverse pass
-    reads: the state before the step, the gates ``r, z``, the candidate ``n`` and
-    ``a = h W_hn + b_hn``."""
-    H = w_h.shape[0]
-
-    def step(h, inputs):  # noqa: ANN001, ANN202
-        p_t, m_t = inputs
-        hh = h @ w_h
-        r_z = jax.nn.sigmoid(p_t[:, : 2 * H] + hh[:, : 2 * H])
-        r, z = r_z[:, :H], r_z[:, H:]
-        a = hh[:, 2 * H :] + b_hn
-        n = jnp.tanh(p_t[:, 2 * H :] + r * a)
-        new = jnp.where(m_t[:, None], (1.0 - z) * n + z * h, h)
-        return new, (new, h, r, z, n, a)
-
-    h0 = jnp.zeros((projected.shape[1], H), projected.dtype)
-    _, out = jax.lax.scan(step, h0, (projected, mask), reverse=True)
-    return out
-
-
-@jax.custom_vjp
-def _gru_states(projected, w_h, b_hn, mask):  # noqa: ANN001, ANN202
-    """States ``(T, B, H)`` of the backward GRU, time-major.
-
-    ``projected (T, B, 3H)``: the input products ``x_t W_in + b_in`` of the three
-    gates; ``w_h (H, 3H)`` the recurrent kernels, ``b_hn (H,)``; ``mask (T, B)``
-    boolean. The reverse pass is hand-written (as :func:`_recurrence`'s): a scan
-    forward in time carrying the state's cotangent ``(B, H)`` and emitting the
-    gate pre-activations' cotangents, from which ``W_h``'s gradient is one product
-    over all ``(t, b)`` after the loop.
-    """
-    return _gru_scan(projected, w_h, b_hn, mask)[0]
-
-
-def _gru_states_fwd(projected, w_h, b_hn, mask):  # noqa: ANN001, ANN202
-    states, *residuals = _gru_scan(projected, w_h, b_hn, mask)
-    return states, (w_h, mask, *residuals)
-
-
-def _gru_states_bwd(residuals, g_states):  # noqa: ANN001, ANN202
-    w_h, mask, h_prev, r, z, n, a = residuals
-
-    def back(g_carry, inputs):  # noqa: ANN001, ANN202
-        g_out, m_t, h_t, r_t, z_t, n_t, a_t = inputs
-        g = g_carry + g_out
-        m = m_t[:, None]
-        g_npre = g * (1.0 - z_t) * (1.0 - n_t * n_t)
-        g_rpre = g_npre * a_t * r_t * (1.0 - r_t)
-        g_zpre = g * (h_t - n_t) * z_t * (1.0 - z_t)
-        g_p = jnp.where(m, jnp.concatenate([g_rpre, g_zpre, g_npre], -1), 0.0)
-        g_hh = jnp.where(m, jnp.concatenate([g_rpre, g_zpre, g_npre * r_t], -1), 0.0)
-        g_h = jnp.where(m, g * z_t, g) + g_hh @ w_h.T
-        return g_h, (g_p, g_hh)
-
-    # the forward scan ran from the last step back; its reverse runs from the first
-    _, (g_projected, g_hh) = jax.lax.scan(
-        back, jnp.zeros_like(h_prev[0]), (g_states, mask, h_prev, r, z, n, a)
-    )
-    H = w_h.shape[0]
-    g_w_h = jnp.einsum("tbi,tbj->ij", h_prev, g_hh)
-    g_b_hn = jnp.sum(g_hh[..., 2 * H :], axis=(0, 1))
-    return g_projected, g_w_h, g_b_hn, None
-
-
-_gru_states.defvjp(_gru_states_fwd, _gru_states_bwd)
 
 
 def _std_normal_logpdf(eps: jax.Array) -> jax.Array:
@@ -570,8 +490,8 @@ def sample_recurrent(
     depends only on its index, so the draws of the first ``T'`` steps do not depend
     on how far the subsequence is padded. Everything that does not depend on the draws — the noise and the
     first layer's product with ``[e_t, c_t]`` — is computed for all steps before
-    the scan, which carries only the latent window. The scan has a hand-written
-    reverse pass (:func:`_recurrence`).
+    the scan, which carries only the latent window (:func:`rgp_zoo._fast.recurrence`,
+    which has a hand-written reverse pass).
 
     Args:
         net: the step network (:func:`step_network`).
@@ -597,8 +517,9 @@ def sample_recurrent(
     if loc_offset is None:
         loc_offset = jnp.zeros(exo.shape[:2] + (d_h,), window0.dtype)
     kernel_h, layers = net.recurrent_weights()
-    h, sigma = _recurrence(
-        (int(d_h), float(init_scale), float(min_scale)),
+    shift = _softplus_shift(float(init_scale), float(min_scale))
+    h, sigma = recurrence(
+        (int(d_h), shift, float(min_scale)),
         kernel_h,
         layers,
         window0,
@@ -608,81 +529,6 @@ def sample_recurrent(
     )
     log_q = jnp.sum(_std_normal_logpdf(eps) - jnp.log(sigma), axis=-1)  # (T, B)
     return jnp.swapaxes(h, 0, 1), jnp.swapaxes(log_q, 0, 1) * mask.astype(h.dtype)
-
-
-def _recurrence_scan(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
-    """The forward scan; per step also the residuals the reverse pass reads."""
-    d_h, init_scale, min_scale = head
-    shift = _softplus_shift(init_scale, min_scale)
-
-    def step(window, inputs):  # noqa: ANN001, ANN202
-        p_t, o_t, eps_t = inputs
-        x, acts = _split_mlp(kernel_h, layers, window, p_t)
-        z = x[:, d_h:] + shift
-        sigma = min_scale + jax.nn.softplus(z)
-        h_t = x[:, :d_h] + o_t + sigma * eps_t
-        new = jnp.concatenate([h_t, window[:, : window.shape[1] - d_h]], axis=-1)
-        return new, (h_t, sigma, window, tuple(acts), jax.nn.sigmoid(z))
-
-    _, out = jax.lax.scan(step, window0, (projected, offset, eps))
-    return out
-
-
-@functools.partial(jax.custom_vjp, nondiff_argnums=(0,))
-def _recurrence(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
-    """``h (T, B, d_h)`` and ``σ (T, B, d_h)`` of the recursive draws.
-
-    ``head = (d_h, init_scale, min_scale)``; ``kernel_h (L·d_h, H_0)`` the first
-    layer's rows for the window, ``layers`` the ``(kernel, bias)`` pairs after the
-    first; ``projected (T, B, H_0)``, ``offset`` and ``eps (T, B, d_h)``
-    time-major. The reverse pass is hand-written: a reverse scan carrying only the
-    window's cotangent ``(B, L·d_h)`` and emitting each step's pre-activation
-    cotangents, from which every weight gradient is one product over all ``(t, b)``
-    after the loop (autodiff accumulates a per-step product per layer in the loop).
-    """
-    h, sigma, *_ = _recurrence_scan(head, kernel_h, layers, window0, projected,
-                                    offset, eps)
-    return h, sigma
-
-
-def _recurrence_fwd(head, kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
-    h, sigma, windows, acts, dsoft = _recurrence_scan(
-        head, kernel_h, layers, window0, projected, offset, eps
-    )
-    return (h, sigma), (kernel_h, layers, windows, acts, dsoft, sigma, eps)
-
-
-def _recurrence_bwd(head, residuals, cotangents):  # noqa: ANN001, ANN202
-    d_h = head[0]
-    kernel_h, layers, windows, acts, dsoft, sigma, eps = residuals
-    g_h, g_sigma = cotangents
-
-    def back(g_window, inputs):  # noqa: ANN001, ANN202
-        gh_t, gs_t, eps_t, dsoft_t, acts_t = inputs
-        g_loc = gh_t + g_window[:, :d_h]  # h_t is also the window's first entry
-        g_pre = jnp.concatenate([g_loc, (g_loc * eps_t + gs_t) * dsoft_t], axis=-1)
-        g_layers = []
-        for (kernel, _), a in zip(reversed(layers), reversed(acts_t)):
-            g_layers.append(g_pre)
-            g_pre = (g_pre @ kernel.T) * (1.0 - a * a)
-        g_prev = g_pre @ kernel_h.T + jnp.concatenate(
-            [g_window[:, d_h:], jnp.zeros_like(g_window[:, :d_h])], axis=-1
-        )
-        return g_prev, (g_pre, tuple(reversed(g_layers)), g_loc)
-
-    g_window0, (g_first, g_layers, g_loc) = jax.lax.scan(
-        back, jnp.zeros_like(windows[0]), (g_h, g_sigma, eps, dsoft, acts),
-        reverse=True,
-    )
-    g_kernel_h = jnp.einsum("tbi,tbj->ij", windows, g_first)
-    g_weights = tuple(
-        (jnp.einsum("tbi,tbj->ij", a, g), jnp.sum(g, axis=(0, 1)))
-        for a, g in zip(acts, g_layers)
-    )
-    return g_kernel_h, g_weights, g_window0, g_first, g_loc, g_loc * sigma
-
-
-_recurrence.defvjp(_recurrence_fwd, _recurrence_bwd)
 
 
 def gaussian_draw(

@@ -1,7 +1,7 @@
 """The key pool of one loss evaluation: distinct keys, in order, and the same ELBO.
 
 ``svi_loss`` gives the model's and guide's sites their keys from one
-:class:`~rgp_zoo.infer.keys.KeyPool` instead of NumPyro's split per site. The keys
+:class:`~rgp_zoo._fast.keys.KeyPool` instead of NumPyro's split per site. The keys
 must be distinct across block boundaries, a pure function of the evaluation's key,
 answer every request before NumPyro's ``seed`` splits anything, and leave the
 estimator as it was: the same loss as NumPyro's own ELBO on the same draws, and
@@ -21,7 +21,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.fit import prepare_svi, svi_loss
-from rgp_zoo.infer.keys import KeyPool, pooled_keys
+from rgp_zoo._fast.keys import KeyPool, pooled_keys
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 

@@ -1,7 +1,7 @@
 """The packed SVI step state: exact round trips, and the same SVI as unpacked Adam.
 
 ``fit_svi``'s step updates its small parameter arrays as one vector
-(:mod:`rgp_zoo.infer.packing`). The reference below is the step written over the
+(:mod:`rgp_zoo._fast.packing`). The reference below is the step written over the
 parameter tree as optax would be used directly (same clip, Adam and freeze mask),
 jitted like the real one, so the two can differ only in rounding: the order of the
 global-norm sum and how XLA fuses each (losses 1e-12 relative; parameters after four
@@ -20,7 +20,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.fit import batch_schedule, prepare_svi, svi_loss
-from rgp_zoo.infer.packing import PACK_MAX_SIZE, ParamPacking
+from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 

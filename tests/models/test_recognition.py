@@ -110,7 +110,7 @@ def _recurrence_loss_inputs(hidden, L, seed=4):
 
 def _recurrence_loss(params, inputs, d_window, d_h, *, autodiff_reference):
     """A loss reading every output of the sampler: h (cubed) and log q."""
-    from rgp_zoo.models import recognition
+    from rgp_zoo._fast import recurrences
 
     net = StepNetwork(params=params, d_window=d_window)
     kw = {"d_h": d_h, "init_scale": 0.4, "min_scale": 1e-3}
@@ -119,8 +119,9 @@ def _recurrence_loss(params, inputs, d_window, d_h, *, autodiff_reference):
         B, T = exo.shape[:2]
         eps = jax.random.normal(jax.random.PRNGKey(5), (T, B, d_h))
         kernel_h, layers = net.recurrent_weights()
-        h, sigma, *_ = recognition._recurrence_scan(
-            (d_h, 0.4, 1e-3), kernel_h, layers, inputs["window0"],
+        shift = float(np.log(np.expm1(0.4 - 1e-3)))  # σ(0) = 0.4
+        h, sigma, *_ = recurrences._recurrence_scan(
+            (d_h, shift, 1e-3), kernel_h, layers, inputs["window0"],
             jnp.swapaxes(net.static_projection(exo), 0, 1),
             jnp.swapaxes(inputs["offset"], 0, 1), eps)
         log_q = jnp.sum(-0.5 * (eps**2 + jnp.log(2 * jnp.pi)) - jnp.log(sigma), -1)

@@ -1,4 +1,4 @@
-"""Standard-normal draws that compile fast on CPU.
+"""Standard-normal draws that compile fast on CPU (plain: ``jax.random.normal``).
 
 ``jax.random.normal(key, shape)`` compiles to threefry kernels shaped like its
 output; for multi-dimensional shapes XLA's CPU backend takes markedly longer to
@@ -19,6 +19,9 @@ evaluated the 6200 values of ``ε`` for each of its 620 000 entries. XLA's CPU
 pipeline removes ``optimization_barrier`` before fusion, so :func:`_materialised`
 ends the draw with a reduction, which XLA never fuses into an elementwise
 consumer.
+
+With the switch off (:func:`rgp_zoo._fast.enabled`) :func:`standard_normal` is
+``jax.random.normal(key, shape, dtype)``: the same values, fused as XLA likes.
 """
 
 from __future__ import annotations
@@ -28,13 +31,15 @@ import math
 import jax
 import jax.numpy as jnp
 
+from rgp_zoo._fast.switch import enabled
+
 __all__ = ["standard_normal"]
 
 
 def standard_normal(
     key: jax.Array, shape: tuple[int, ...], dtype: jnp.dtype | None = None
 ) -> jax.Array:
-    """``N(0, I)`` of ``shape`` from one flat draw of ``prod(shape)`` values.
+    """``N(0, I)`` of ``shape`` (tuned: one flat draw of ``prod(shape)`` values).
 
     Args:
         key: a PRNG key.
@@ -44,6 +49,8 @@ def standard_normal(
     """
     if dtype is None:
         dtype = jax.dtypes.canonicalize_dtype(jnp.float64)
+    if not enabled():
+        return jax.random.normal(key, shape, dtype)
     flat = jax.random.normal(key, (math.prod(shape),), dtype)
     return _materialised(flat).reshape(shape)
 

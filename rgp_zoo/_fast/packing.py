@@ -15,7 +15,8 @@ compile-time gain (one array is a handful of kernels whatever its size).
 The packing is a function of the parameters' structure, shapes and dtypes only,
 so it is hashable and equal across fits of the same shapes (the step cache keys on
 it). ``unpack`` splits the vector with one ``split``, whose transpose (the
-gradient) is one concatenation.
+gradient) is one concatenation. With the switch off (:func:`rgp_zoo._fast.enabled`)
+:func:`pack_limit` is 0: nothing is packed, Adam updates every array on its own.
 """
 
 from __future__ import annotations
@@ -28,10 +29,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["PACK_MAX_SIZE", "ParamPacking"]
+from rgp_zoo._fast.switch import enabled
+
+__all__ = ["PACK_MAX_SIZE", "ParamPacking", "pack_limit"]
 
 #: arrays of at most this many elements are packed (64 Ki: 512 KiB in float64)
 PACK_MAX_SIZE = 1 << 16
+
+
+def pack_limit(max_packed_size: int | None = None) -> int:
+    """``max_packed_size`` when given, else :data:`PACK_MAX_SIZE` (tuned) or 0
+    (plain: nothing packed)."""
+    if max_packed_size is not None:
+        return int(max_packed_size)
+    return PACK_MAX_SIZE if enabled() else 0
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,9 @@ nothing consumes costs nothing (XLA removes it).
 
 The keys are a deterministic function of the evaluation's key and the order of
 the requests, so the same key gives the same draws; they differ from the draws
-NumPyro's ``seed`` handler would give for the same key.
+NumPyro's ``seed`` handler would give for the same key. With the switch off
+(:func:`rgp_zoo._fast.enabled`) :func:`site_keys` leaves model and guide as they
+are, so NumPyro's ``seed`` splits a key per site (other, equally valid draws).
 """
 
 from __future__ import annotations
@@ -23,7 +25,9 @@ from typing import Any, Callable
 import jax
 from numpyro.primitives import Messenger
 
-__all__ = ["POOL_BLOCK", "KeyPool", "pooled_keys"]
+from rgp_zoo._fast.switch import enabled
+
+__all__ = ["POOL_BLOCK", "KeyPool", "pooled_keys", "site_keys"]
 
 #: keys split per threefry call (the last one seeds the next block)
 POOL_BLOCK = 32
@@ -89,3 +93,16 @@ def pooled_keys(fn: Callable[..., Any], pool: KeyPool) -> Callable[..., Any]:
             return fn(*args, **kwargs)
 
     return wrapped
+
+
+def site_keys(key: jax.Array) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """The wrapper that gives a model's and a guide's sites their keys, for one
+    evaluation's ``key``: :func:`pooled_keys` over one :class:`KeyPool` of ``key``
+    (tuned), or the identity (plain: NumPyro's ``seed`` splits a key per site).
+
+    Wrap the model and the guide of one evaluation with the same wrapper.
+    """
+    if not enabled():
+        return lambda fn: fn
+    pool = KeyPool(key)
+    return lambda fn: pooled_keys(fn, pool)

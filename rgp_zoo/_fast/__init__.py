@@ -1,0 +1,76 @@
+"""CPU tuning, fenced off: one switch, the plain reference path beside each piece.
+
+rgp_zoo's steps were tuned on 2-core CPU machines, where compile time and
+allocator, scatter and LAPACK overheads dominate. Every such piece lives in this
+package, behind one switch (``RGP_ZOO_FAST``: 1, the default, tuned; 0 plain),
+with the textbook implementation beside it:
+
+* :mod:`~rgp_zoo._fast.linalg`: custom VJPs without scatter or batched LAPACK in
+  reverse (plain: ``jnp.diagonal``, ``.at[].set``, ``jnp.linalg.cholesky``,
+  ``einsum``, differentiated by JAX);
+* :mod:`~rgp_zoo._fast.tril`: a scatter-free softplus Cholesky transform (plain:
+  NumPyro's ``SoftplusLowerCholeskyTransform``);
+* :mod:`~rgp_zoo._fast.recurrences`: hand-written reverse scans of the GRU and the
+  step recognition (plain: JAX differentiates the same scans);
+* :mod:`~rgp_zoo._fast.noise`: one flat, materialised normal draw (plain:
+  ``jax.random.normal``);
+* :mod:`~rgp_zoo._fast.keys`: one key split for all sites (plain: NumPyro's
+  ``seed``, a split per site);
+* :mod:`~rgp_zoo._fast.packing`: the small parameter arrays in one vector (plain:
+  every array on its own);
+* :mod:`~rgp_zoo._fast.cache`: compiled steps and initialisations kept across fits
+  (plain: compiled afresh per fit);
+* :mod:`~rgp_zoo._fast.runtime`: OpenBLAS threads and glibc ``mallopt`` at program
+  entry (plain: the process as it is).
+
+The switch is read when a function is traced (:func:`enabled`; tests use
+:func:`fast_path`). Values are the same on both paths, gradients agree to rounding
+(``tests/fast/``), except the key pool: its keys are another, equally valid
+stream, so stochastic losses draw other numbers on the plain path. The default
+(tuned) path is the one every committed result was computed with.
+
+:mod:`~rgp_zoo._fast.hazards` keeps the note on jaxlib 0.10's hang with batched
+Choleskys on CPU (what hangs, the workaround) and the warning the GP layer gives.
+The measured times behind these choices are in ``docs/performance.md``.
+
+The library's model code imports only the names below.
+"""
+
+from rgp_zoo._fast.cache import CompiledCache
+from rgp_zoo._fast.hazards import warn_batched_cholesky_hazard
+from rgp_zoo._fast.keys import site_keys
+from rgp_zoo._fast.linalg import (
+    diagonal,
+    inverse_factor,
+    place_strict_lower,
+    quadratic_traces,
+    strict_lower,
+)
+from rgp_zoo._fast.noise import standard_normal
+from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking, pack_limit
+from rgp_zoo._fast.recurrences import gru_states, recurrence, split_mlp
+from rgp_zoo._fast.switch import ENV, enabled, fast_path
+from rgp_zoo._fast.tril import SoftplusTrilTransform, softplus_tril
+
+__all__ = [
+    "ENV",
+    "PACK_MAX_SIZE",
+    "CompiledCache",
+    "ParamPacking",
+    "SoftplusTrilTransform",
+    "diagonal",
+    "enabled",
+    "fast_path",
+    "gru_states",
+    "inverse_factor",
+    "pack_limit",
+    "place_strict_lower",
+    "quadratic_traces",
+    "recurrence",
+    "site_keys",
+    "softplus_tril",
+    "split_mlp",
+    "standard_normal",
+    "strict_lower",
+    "warn_batched_cholesky_hazard",
+]
