@@ -98,7 +98,7 @@ def _anatomy_summary(rows: list[dict]) -> str:
     return out + (
         f" Unpacked, the optimiser costs {_span(per_array, '.1f')} fused kernels per "
         f"parameter array; packing the arrays of at most {_PACKED_LIMIT} elements "
-        f"into one vector (`rgp_zoo.infer.packing`; the latent rows' "
+        f"into one vector (`rgp_zoo._fast.packing`; the latent rows' "
         f"{'/'.join(arrays)} arrays become {'/'.join(packed)}) saves them "
         f"{_span(saved, 'd')} kernels and {_span(seconds, '.1f')} s of compile, and "
         f"the packed steps of all rows run in "
@@ -321,6 +321,36 @@ def _mocap(rows: list[dict], prec: str, est: str) -> dict | None:
     return None
 
 
+#: hand-written: the switch in front of the CPU tuning (rgp_zoo._fast)
+_CPU_TUNING = [
+    "## The CPU tuning switch",
+    "",
+    "Everything on this page that was written only to make CPU steps faster lives "
+    "in `rgp_zoo._fast`, behind one switch: `RGP_ZOO_FAST=1` (the default, and "
+    "what every table here and every committed result ran) selects the tuned "
+    "pieces, `RGP_ZOO_FAST=0` the plain reference path beside each (JAX's own "
+    "reverse passes for the hand-written VJPs, NumPyro's Cholesky transform, "
+    "`jax.random.normal`, NumPyro's key split per site, no parameter packing, no "
+    "step or initialisation cache, no `mallopt` and no BLAS thread setting). "
+    "Values agree on both paths and gradients to rounding "
+    "(`tests/fast/test_equivalence.py`); the key pool's draws are another, "
+    "equally valid stream. The module docstrings of `rgp_zoo._fast` give the "
+    "measurements behind each piece.",
+    "",
+]
+
+#: hand-written: the note on the jaxlib hang (rgp_zoo._fast.hazards)
+_HANG_NOTE = [
+    "The GP layer warns when it traces a batch of more than two Choleskys on "
+    "jaxlib 0.10 without that flag (`rgp_zoo._fast.hazards`). The standalone "
+    "reproducer is `python benchmarks/repro_batched_cholesky_hang.py` (exit 3 "
+    "when a call hangs; `ok` with the flag). No upstream report of the hang was "
+    "found in JAX's tracker (https://github.com/jax-ml/jax/issues); that "
+    "reproducer is what one would carry.",
+    "",
+]
+
+
 def render(report: dict) -> str:
     m = report["machine"]
     lines = [
@@ -344,6 +374,7 @@ def render(report: dict) -> str:
         "below is measured in one process with the steps interleaved.",
         "",
     ]
+    lines += _CPU_TUNING
     lines += suite_profile_section()
     ceil = report["ceiling"]
     lines += [
@@ -554,7 +585,7 @@ def render(report: dict) -> str:
             "kernels and Z (the default) factorise one matrix and are not "
             "affected.",
             "",
-        ]
+        ] + _HANG_NOTE
 
     if ro and "median_s" in ro:
         lines += [
