@@ -339,6 +339,30 @@ _CPU_TUNING = [
     "",
 ]
 
+#: hand-written: measurements quoted from the library's docstrings, once
+_CODE_MEASUREMENTS = [
+    "## Measurements behind the code",
+    "",
+    "Numbers measured once on the 2-core machines when the library took its "
+    "present shape, kept here rather than in its docstrings (the CPU tuning's "
+    "own are in the module docstrings of `rgp_zoo._fast`):",
+    "",
+    "- `rgp_zoo.gp.stack`: a Python loop over the skeleton GP-NARX's 29 CMU "
+    "joints compiled 2666 fused kernels in 11-16 s of XLA compile; a stack is "
+    "one layer's operations whatever the number of layers (about 100 fused "
+    "kernels). The loop of per-joint layers took 11.7-13.6 s to compile at the "
+    "thesis sizes (M = 100, L = 20, 328 windows, float64).",
+    "- `rgp_zoo.models.latent_rgp` windows: building the lagged windows as one "
+    "operation instead of `lags` slices and a concatenation removed, with their "
+    "transposes, 125 of the 900 fused kernels of the latent RGP's step and about "
+    "2 s of its compile time.",
+    "- `rgp_zoo.models.ridge_ar`: simulating 4 candidates together, whose "
+    "weights (about 0.6 MB each for 20 lags of 62 channels) stay in cache for "
+    "all steps, ran 2.5x faster than streaming every candidate's weights "
+    "through each step.",
+    "",
+]
+
 #: hand-written: the note on the jaxlib hang (rgp_zoo._fast.hazards)
 _HANG_NOTE = [
     "The GP layer warns when it traces a batch of more than two Choleskys on "
@@ -374,7 +398,7 @@ def render(report: dict) -> str:
         "below is measured in one process with the steps interleaved.",
         "",
     ]
-    lines += _CPU_TUNING
+    lines += _CPU_TUNING + _CODE_MEASUREMENTS
     lines += suite_profile_section()
     ceil = report["ceiling"]
     lines += [

@@ -31,9 +31,9 @@ name                        type    shape
 ==========================  ======  ===========================================
 
 Why a stack: XLA compiles the kernels of a Python loop of G layers once per
-distinct width and emits every layer's operations (the skeleton GP-NARX's 29 CMU
-joints: 2666 fused kernels, 11-16 s of XLA compile); a stack is one layer's
-operations, whatever G (about 100 fused kernels). The G Choleskys stay one
+distinct width and emits every layer's operations; a stack is one layer's
+operations, whatever G (``docs/performance.md``, *Measurements behind the code*,
+has the counts). The G Choleskys stay one
 LAPACK call per layer forward and none in the reverse pass
 (:func:`rgp_zoo.gp.linalg.inverse_cholesky`). A stack's products are batched
 over G and run on one thread, and it pads every layer to its widest, so

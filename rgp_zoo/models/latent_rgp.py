@@ -304,9 +304,9 @@ def lag_windows(
             gradients flow through: it costs ``B·T·lags·T_all·D`` multiply-adds,
             so for small ``D``.
 
-    Both forms are one operation where ``lags`` slices and a concatenation were:
-    with their transposes, 125 of the 900 fused kernels of the latent RGP's step
-    and about 2 s of its compile time (``docs/performance.md``, *Compile anatomy*).
+    Both forms are one operation where ``lags`` slices and a concatenation were,
+    which compiles a smaller step (``docs/performance.md``, *Measurements behind
+    the code*).
 
     Returns:
         ``(B, T, lags·D)``, most recent first (the layout of

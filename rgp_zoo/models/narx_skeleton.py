@@ -55,10 +55,9 @@ skeleton tree; the control ``u`` is the test sequence's (the true root delta).
 Cost per SVI step: :math:`O(J (M B D_{in} + M^2 B + M^3 + P M B))` for J joints
 (29 for CMU) at the padded widths; a rollout step costs
 :math:`O(S \sum_j M (D^j_{in} + P_j))`. The stack replaced a Python loop of
-per-joint GP-NARX layers, whose step XLA compiled once per distinct joint width:
-at the thesis sizes (M = 100, L = 20, 328 windows, float64, 2-core machine) that
-took 11.7-13.6 s to compile; ``benchmarks/perf_skeleton.py`` times both
-(``docs/performance.md``, *Skeleton GP-NARX*).
+per-joint GP-NARX layers, whose step XLA compiled once per distinct joint width;
+``benchmarks/perf_skeleton.py`` times both (``docs/performance.md``, *Skeleton
+GP-NARX*).
 
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,

@@ -310,8 +310,9 @@ def ridge_path(
 
 
 #: candidates simulated together by :func:`_mean_rollouts` (their weights, ~0.6 MB
-#: each for 20 lags of 62 channels, stay in cache for all steps: measured 2.5x
-#: faster than streaming every candidate's weights through each step)
+#: each for 20 lags of 62 channels, stay in cache for all steps; faster than
+#: streaming every candidate's weights through each step: ``docs/performance.md``,
+#: *Measurements behind the code*)
 _CHUNK = 4
 
 
