@@ -163,3 +163,15 @@ def test_the_cli_run_warns_when_the_backend_already_started(monkeypatch):
     with pytest.warns(UserWarning, match="after JAX's backend started.*in force"):
         assert main(["run", "--suite", "no_such_suite", "--no-progress"]) == 2
     assert os.environ["XLA_FLAGS"] == ""
+
+
+@glibc
+def test_the_plain_path_leaves_the_allocator_and_blas_threads_alone():
+    code = ("import json, os, rgp_zoo; rgp_zoo.limit_blas_threads(1); "
+            "s = rgp_zoo.tune_allocator(); "
+            "print(json.dumps({**s, 'blas': os.environ.get('OPENBLAS_NUM_THREADS')}))")
+    got = _run_probe(code, [], (*GLIBC_MALLOC_VARIABLES, "RGP_ZOO_MALLOC",
+                                "OPENBLAS_NUM_THREADS"), {"RGP_ZOO_FAST": "0"})
+    assert got["status"] == "default (RGP_ZOO_FAST=0)"
+    assert got["MALLOC_MMAP_THRESHOLD_"] == "(unset)"
+    assert got["blas"] is None
