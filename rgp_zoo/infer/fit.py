@@ -374,8 +374,8 @@ def _initial_state(
 
     ``SVI.init`` runs model and guide once, eagerly: every operation is compiled on
     its own. Here the initialisation is one jitted program, cached like the step
-    (:mod:`rgp_zoo._fast.cache`); when a transform holds a traced value (a constraint whose bounds the
-    model computes), it is run eagerly instead.
+    (:mod:`rgp_zoo._fast.cache`); when a transform holds a traced value (a
+    constraint whose bounds the model computes), it is run eagerly instead.
     """
     svi_key = _hashable_key(arch, config, train_config, n_total)
     cached = _INIT_CACHE.get(svi_key)
