@@ -11,7 +11,8 @@ CPU scheduler switched off. In rgp_zoo this is a sparse GP layer with one kernel
 matrix per output (``kernel_batch``: a vmap of ``P`` Choleskys); shared kernels
 and ``Z`` (the default) factorise one matrix and are not affected, and
 :func:`rgp_zoo._fast.inverse_factor` has no batched LAPACK call in its reverse
-pass.
+pass. On the plain path (``RGP_ZOO_FAST=0``) that reverse pass is JAX's batched
+one, so stacks of more than two layers (:mod:`rgp_zoo.gp.stack`) are exposed too.
 
 **Workaround.** ``XLA_FLAGS=--xla_cpu_enable_concurrency_optimized_scheduler=false``
 set before JAX starts, or a shared kernel and ``Z``.
