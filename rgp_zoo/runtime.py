@@ -1,6 +1,7 @@
-"""Process settings for program entry: float64, and the CPU settings of
-:mod:`rgp_zoo._fast.runtime` (BLAS threads, heap, compile cache, XLA compile
-profile), re-exported here.
+"""Process settings for program entry: float64 and the CPU settings.
+
+The CPU settings of :mod:`rgp_zoo._fast.runtime` (BLAS threads, heap, compile
+cache, XLA compile profile) are re-exported here.
 
 None of these runs at import (no import-time side effects): the CLI, the test
 session and the benchmark scripts call them once, before the first computation,

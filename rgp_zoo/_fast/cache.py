@@ -32,8 +32,10 @@ class CompiledCache:
         self._stats = {"hits": 0, "misses": 0}
 
     def get(self, key: tuple | None) -> Any | None:
-        """The entry of ``key`` (made the most recent), or ``None`` when there is
-        none, ``key`` is ``None`` or the switch is off; counts a hit."""
+        """The entry of ``key`` (made the most recent; counts a hit), or ``None``.
+
+        ``None`` also when ``key`` is ``None`` or the switch is off.
+        """
         if key is None or not enabled():
             return None
         value = self._entries.get(key)
@@ -43,8 +45,10 @@ class CompiledCache:
         return value
 
     def put(self, key: tuple | None, value: Any) -> None:
-        """Keep ``value`` as the most recent entry of ``key`` and count a miss
-        (nothing when ``key`` is ``None`` or the switch is off)."""
+        """Keep ``value`` as the most recent entry of ``key``; count a miss.
+
+        Nothing when ``key`` is ``None`` or the switch is off.
+        """
         if key is None or not enabled():
             return
         self._stats["misses"] += 1

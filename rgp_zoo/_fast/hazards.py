@@ -38,13 +38,17 @@ SCHEDULER_FIX = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 
 
 def warn_batched_cholesky_hazard(d_out: int) -> None:
-    """Warn (at trace time) that ``d_out`` batched Choleskys can hang jaxlib 0.10 on
-    CPU, unless ``XLA_FLAGS`` already carries :data:`SCHEDULER_FIX` (see the module
+    """Warn (at trace time) that ``d_out`` batched Choleskys can hang jaxlib 0.10.
+
+    Unless ``XLA_FLAGS`` already carries :data:`SCHEDULER_FIX` (see the module
     docstring). Nothing for ``d_out <= 2``, other JAX versions or other backends.
     """
-    if (d_out > 2 and jax.__version__.startswith("0.10.")
-            and jax.default_backend() == "cpu"
-            and SCHEDULER_FIX not in os.environ.get("XLA_FLAGS", "")):
+    if (
+        d_out > 2
+        and jax.__version__.startswith("0.10.")
+        and jax.default_backend() == "cpu"
+        and SCHEDULER_FIX not in os.environ.get("XLA_FLAGS", "")
+    ):
         warnings.warn(
             f"one kernel matrix per output ({d_out} Choleskys in a batch) can hang "
             f"jaxlib {jax.__version__} on CPU after the first step; set "

@@ -38,12 +38,15 @@ softplus_tril = _SoftplusTril()
 
 
 class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
-    """NumPyro's ``SoftplusLowerCholeskyTransform``, the same map on the same
-    unconstrained layout (``(..., n(n+1)/2)``: the ``n(n−1)/2`` entries below the
-    diagonal row by row, then the ``n`` diagonal entries before the softplus),
-    placed and read back by gathers (:func:`~rgp_zoo._fast.linalg.place_strict_lower`,
-    :func:`~rgp_zoo._fast.linalg.strict_lower`, :func:`~rgp_zoo._fast.linalg.diagonal`),
-    so that neither direction nor their reverse passes scatter.
+    """NumPyro's ``SoftplusLowerCholeskyTransform`` without scatter.
+
+    The same map on the same unconstrained layout (``(..., n(n+1)/2)``: the
+    ``n(n−1)/2`` entries below the diagonal row by row, then the ``n`` diagonal
+    entries before the softplus), placed and read back by gathers
+    (:func:`~rgp_zoo._fast.linalg.place_strict_lower`,
+    :func:`~rgp_zoo._fast.linalg.strict_lower`,
+    :func:`~rgp_zoo._fast.linalg.diagonal`), so that neither direction nor their
+    reverse passes scatter.
     """
 
     codomain = softplus_tril
@@ -52,7 +55,8 @@ class SoftplusTrilTransform(SoftplusLowerCholeskyTransform):
         n = round((math.sqrt(1 + 8 * x.shape[-1]) - 1) / 2)
         diag = jax.nn.softplus(x[..., -n:])
         return place_strict_lower(x[..., :-n], n) + diag[..., None] * jnp.eye(
-            n, dtype=x.dtype)
+            n, dtype=x.dtype
+        )
 
     def _inverse(self, y: jax.Array) -> jax.Array:
         d = diagonal(y)  # softplus⁻¹ below

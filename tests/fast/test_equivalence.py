@@ -119,7 +119,8 @@ def test_gru_states():
     b_hn = jnp.asarray(rng.normal(size=(H,)))
     mask = jnp.asarray(np.arange(T)[:, None] < np.array([6, 4, 1])[None, :])
     (v1, g1), (v0, g0) = _both(
-        lambda p, w, b: recurrences.gru_states(p, w, b, mask), projected, w_h, b_hn)
+        lambda p, w, b: recurrences.gru_states(p, w, b, mask), projected, w_h, b_hn
+    )
     np.testing.assert_array_equal(v1, v0)
     for a, b in zip(g1, g0, strict=True):
         np.testing.assert_allclose(a, b, rtol=GRAD_RTOL, atol=1e-13)
@@ -130,19 +131,26 @@ def test_recurrence():
     T, B, d_h, L, H0, H1 = 5, 3, 2, 2, 6, 4
     head = (d_h, float(np.log(np.expm1(0.4 - 1e-3))), 1e-3)
     kernel_h = jnp.asarray(0.5 * rng.normal(size=(L * d_h, H0)))
-    layers = ((jnp.asarray(0.5 * rng.normal(size=(H0, H1))),
-               jnp.asarray(rng.normal(size=(H1,)))),
-              (jnp.asarray(0.5 * rng.normal(size=(H1, 2 * d_h))),
-               jnp.asarray(rng.normal(size=(2 * d_h,)))))
+    layers = (
+        (
+            jnp.asarray(0.5 * rng.normal(size=(H0, H1))),
+            jnp.asarray(rng.normal(size=(H1,))),
+        ),
+        (
+            jnp.asarray(0.5 * rng.normal(size=(H1, 2 * d_h))),
+            jnp.asarray(rng.normal(size=(2 * d_h,))),
+        ),
+    )
     window0 = jnp.asarray(rng.normal(size=(B, L * d_h)))
     projected = jnp.asarray(rng.normal(size=(T, B, H0)))
     offset = jnp.asarray(0.1 * rng.normal(size=(T, B, d_h)))
     eps = jnp.asarray(rng.normal(size=(T, B, d_h)))
 
     def fn(kernel_h, layers, window0, projected, offset, eps):  # noqa: ANN001, ANN202
-        h, sigma = recurrences.recurrence(head, kernel_h, layers, window0, projected,
-                                          offset, eps)
-        return jnp.concatenate([h ** 3, jnp.log(sigma)], axis=-1)
+        h, sigma = recurrences.recurrence(
+            head, kernel_h, layers, window0, projected, offset, eps
+        )
+        return jnp.concatenate([h**3, jnp.log(sigma)], axis=-1)
 
     args = (kernel_h, layers, window0, projected, offset, eps)
     (v1, g1), (v0, g0) = _both(fn, *args)
@@ -172,20 +180,24 @@ def _narx_steps(on: bool, n_steps: int = 4):
     N, P, M = 48, 3, 8
     X = rng.normal(size=(N, 3))
     Y = np.sin(X[:, :P]) + 0.1 * rng.normal(size=(N, P))
-    cfg = Config(lag_y=1, gp=SparseGPConfig(num_inducing=M, q_family="full",
-                                            estimator="analytic"))
+    cfg = Config(
+        lag_y=1,
+        gp=SparseGPConfig(num_inducing=M, q_family="full", estimator="analytic"),
+    )
     with fast_path(on):
         before = step_cache_info()["misses"]
-        setup = prepare_svi(GPNARX(), {"X": X, "Y": Y}, cfg, TrainConfig(batch_size=16),
-                            seed=0)
+        setup = prepare_svi(
+            GPNARX(), {"X": X, "Y": Y}, cfg, TrainConfig(batch_size=16), seed=0
+        )
         cached = step_cache_info()["misses"] - before
         keys = np.asarray(jax.random.split(jax.random.PRNGKey(3), n_steps))
         schedule = batch_schedule(N, 16, n_steps, seed=1)
         mask = setup.freeze_mask(("noise",))
         state, opt, losses = setup.state, setup.opt_state, []
         for k, idx in zip(keys, schedule, strict=True):
-            state, opt, loss = setup.step(state, opt, k, setup.data, idx, 0.02, mask,
-                                          setup.transforms)
+            state, opt, loss = setup.step(
+                state, opt, k, setup.data, idx, 0.02, mask, setup.transforms
+            )
             losses.append(float(loss))
         params = {k: np.asarray(v) for k, v in setup.constrain(state).items()}
     return losses, params, len(setup.state), cached
@@ -201,5 +213,6 @@ def test_gp_narx_steps_agree_on_both_paths():
     assert sorted(params1) == sorted(params0)
     for name in params1:
         # four Adam steps (lr 0.02): rounding of the reordered algebra only
-        np.testing.assert_allclose(params1[name], params0[name], rtol=1e-9,
-                                   atol=1e-11, err_msg=name)
+        np.testing.assert_allclose(
+            params1[name], params0[name], rtol=1e-9, atol=1e-11, err_msg=name
+        )
