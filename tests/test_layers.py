@@ -34,7 +34,7 @@ LAYERS: dict[str, str] = {
     "": "core",
     "core": "core",
     "io": "core",
-    "noise": "core",
+    "_fast": "core",
     "runtime": "core",
     "data": "data",
     "gp": "gp",
