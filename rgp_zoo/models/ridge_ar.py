@@ -40,6 +40,22 @@ seeded), which should equal the preset's ``[protocol] seed_length``. With
 at one shared value), and the coupled simulation of that combination is scored
 beside the shared-penalty candidates; the lowest score wins either way.
 
+**Stability guard** (a competent user's check of a fitted linear AR). The
+candidates are taken in order of CV score (ties as the plain argmin would break
+them) and each is refitted on all training sequences; the first whose
+:func:`companion_matrix` has spectral radius :math:`\rho \le 1 +`
+:data:`STABILITY_TOLERANCE` (``1e-3``) is the model. The CV alone cannot see an
+unstable mode that grows slowly: it scores held-out simulations over the training
+sequences' lengths (or only a validation tail of 25 % with ``N < 3``), so a mode of
+radius 1.02 costs it little over 100 steps and explodes over the test's horizon
+(``ridge_ar_mocap`` on ``cmu_jump``: a test MSE of 3e141 unguarded). The tolerance
+admits roots a hair outside the circle, where a fit puts the undamped oscillation
+of a sine (:math:`\rho = 1 - 5\cdot 10^{-8}` on ``sine``) or a walking cycle
+(a mode of radius 1.001 grows at most e-fold in 1000 steps). Where the best-scoring
+candidate is stable the guard changes nothing (one eigenvalue problem). The chosen
+model's radius and every rejected candidate (lags, penalties, radius, CV score) are
+stored in ``FittedModel.extras``; when no finite candidate is stable the fit fails.
+
 Per lag the windows are built once; per fold one eigendecomposition of the centred
 Gram matrix, :math:`X_cX_c^\top = U\,\mathrm{diag}(e)\,U^\top`, gives every
 :math:`\lambda` at once, :math:`W(\lambda) = X_c^\top U\,\mathrm{diag}(1/(e+\lambda))
@@ -69,8 +85,10 @@ posterior mean) and free-simulates with noise :math:`\mathcal N(0,
 
 Cost: per lag candidate and fold a Gram eigendecomposition ``O(n P min(n, P))`` and
 ``O(K P r D)`` for the ``K`` penalties' weights (``r = min(n, P)``); simulations
-``O(F K H P D)``; the final fit ``O(n P^2 + P^3)``; prediction ``O(S P^2 D + S H P
-D)`` (``P`` regressors, ``S`` paths).
+``O(F K H P D)``; the final fit ``O(n P^2 + P^3)`` per lag the guard tries, and per
+candidate it tries ``O(P^2 D)`` for the weights and an eigenvalue problem (dense
+``O((L_y D)^3)`` up to 256 states, else Arnoldi at ``O(L_y D^2)`` a product);
+prediction ``O(S P^2 D + S H P D)`` (``P`` regressors, ``S`` paths).
 
 References: Hoerl & Kennard (1970) for ridge regression; Ljung (1999), *System
 Identification: Theory for the User*, for choosing a model structure by its
@@ -108,7 +126,15 @@ from rgp_zoo.models.baselines import (
     linear_rollout_inputs,
 )
 
-__all__ = ["MIN_LOO_SEQUENCES", "RidgeAR", "RidgeARConfig", "ridge_path"]
+__all__ = [
+    "MIN_LOO_SEQUENCES",
+    "STABILITY_TOLERANCE",
+    "RidgeAR",
+    "RidgeARConfig",
+    "companion_matrix",
+    "ridge_path",
+    "spectral_radius",
+]
 
 #: fewer training sequences than this: a validation split instead of leave-one-out
 MIN_LOO_SEQUENCES = 3
@@ -307,6 +333,95 @@ def ridge_path(
         ``ν (K, D) = 1 + Σ e/(e + λ)`` (trace of the hat matrix, bias included).
     """
     return _ridge_basis(x, y).weights(_as_penalties(lambdas, y.shape[1]))
+
+
+# ------------------------------------------------------------------ stability
+
+#: a chosen model's companion matrix may have spectral radius up to 1 + this: a
+#: sine (or a walking cycle) needs roots on the unit circle, which a fit puts a
+#: hair either side; a mode of radius 1.001 grows at most e-fold in 1000 steps
+STABILITY_TOLERANCE = 1e-3
+#: companion matrices up to this size get a dense eigendecomposition; larger ones
+#: (20 lags of 62 channels: 1240) the few largest eigenvalues by Arnoldi
+_DENSE_EIG = 256
+
+
+def companion_matrix(w: np.ndarray, lag_y: int, d_y: int) -> np.ndarray:
+    r"""The companion matrix of the autoregressive part of a linear AR/ARX model.
+
+    The outputs follow ``y_t = Σ_l A_lᵀ y_{t−l} + (control and bias terms)`` with
+    ``A_l = w[(l−1)·D_y : l·D_y]``; in the state ``s_t = [y_t, y_{t−1}, …,
+    y_{t−L_y+1}]`` that is ``s_t = C s_{t−1} + …`` with
+
+    .. math::
+
+        C = \begin{bmatrix} A_1^\top & A_2^\top & \cdots & A_{L_y}^\top\\
+        I & & & 0\\ & \ddots & & \vdots\\ & & I & 0\end{bmatrix}.
+
+    The free simulation is bounded for bounded controls iff every eigenvalue of
+    ``C`` lies inside the unit circle.
+
+    Args:
+        w: weights ``(P, D_y)`` with the output lags first, most recent first, as
+            :func:`~rgp_zoo.data.windows.narx_windows` lays them out (the control
+            rows and a bias row after them, if any, are ignored).
+        lag_y: ``L_y >= 1``.
+        d_y: ``D_y``.
+
+    Returns:
+        ``C (L_y·D_y, L_y·D_y)``.
+    """
+    n = lag_y * d_y
+    c = np.zeros((n, n), dtype=np.result_type(w, np.float64))
+    c[:d_y] = np.asarray(w)[:n].T
+    c[d_y:, : n - d_y] = np.eye(n - d_y)
+    return c
+
+
+def spectral_radius(w: np.ndarray, lag_y: int, d_y: int) -> float:
+    """Largest eigenvalue modulus of :func:`companion_matrix` ``(w, lag_y, d_y)``.
+
+    Dense (``numpy.linalg.eigvals``) up to :data:`_DENSE_EIG` states; above, the
+    six largest-modulus eigenvalues by implicitly restarted Arnoldi (ARPACK,
+    ``scipy.sparse.linalg.eigs``) on the companion map ``s ↦ [Wᵀs, s_{:−D}]``,
+    ``O(L_y D_y²)`` per product instead of ``O((L_y D_y)³)`` (a 1240-state
+    eigendecomposition is seconds, the Arnoldi a fraction of one), with a fixed
+    start vector (deterministic) and the dense solve if it does not converge.
+
+    Args:
+        w: weights ``(P, D_y)`` as for :func:`companion_matrix`.
+        lag_y: ``L_y >= 1``.
+        d_y: ``D_y``.
+
+    Returns:
+        ``max |eig(C)|``.
+    """
+    n = lag_y * d_y
+    if n <= _DENSE_EIG:
+        return float(np.max(np.abs(np.linalg.eigvals(companion_matrix(w, lag_y, d_y)))))
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
+
+    a = np.asarray(w, dtype=np.float64)[:n]  # (n, D)
+
+    def step(s: np.ndarray) -> np.ndarray:
+        s = s.reshape(n)
+        return np.concatenate([a.T @ s, s[: n - d_y]])
+
+    v0 = np.random.default_rng(0).standard_normal(n)
+    try:
+        vals = eigs(
+            LinearOperator((n, n), matvec=step, dtype=np.float64),
+            k=6,
+            which="LM",
+            ncv=min(n - 1, 64),
+            tol=1e-10,
+            v0=v0,
+            maxiter=50 * n,
+            return_eigenvectors=False,
+        )
+    except ArpackNoConvergence:
+        vals = np.linalg.eigvals(companion_matrix(w, lag_y, d_y))
+    return float(np.max(np.abs(vals)))
 
 
 #: candidates simulated together by :func:`_mean_rollouts` (their weights, ~0.6 MB
@@ -538,6 +653,21 @@ def _cv_errors(
     return errors
 
 
+def _ranked_candidates(score: np.ndarray, po_score: np.ndarray | None) -> np.ndarray:
+    """Candidate indices by CV score, best first (the order the guard tries them).
+
+    Index ``i < G·K`` is the shared-penalty candidate ``divmod(i, K)`` of ``score
+    (G, K)``; ``G·K + g`` the per-output combination of lag ``g`` (``po_score
+    (G,)``). The sort is stable, so ties keep that order: the first candidate is
+    the shared argmin unless a per-output score is strictly lower, the choice
+    without the guard.
+    """
+    keys = score.ravel()
+    if po_score is not None:
+        keys = np.concatenate([keys, po_score])
+    return np.argsort(keys, kind="stable")
+
+
 # ------------------------------------------------------------------ architecture
 
 
@@ -585,7 +715,7 @@ class RidgeAR(Architecture):
         *,
         seed: int = 0,
     ) -> FittedModel:
-        """Choose lags and λ by CV, refit on all of ``train`` (closed form).
+        """Choose lags and λ by CV and the stability guard, refit on ``train``.
 
         ``train_config`` and ``seed`` are unused (nothing is random). Stores in
         ``extras`` the chosen ``lag_y``, ``lag_u``, ``lambda (D,)`` (one value
@@ -598,12 +728,18 @@ class RidgeAR(Architecture):
         ``cv_sequence_score (G, J, K)`` (per held-out simulation),
         ``cv_validation_split ()`` (1: the ``N < 3`` validation split, 0:
         leave-one-out) and, with ``per_output_lambda``, ``cv_lambda_per_output
-        (G, D)``, ``cv_score_per_output (G,)`` and ``cv_per_output_chosen ()``.
+        (G, D)``, ``cv_score_per_output (G,)`` and ``cv_per_output_chosen ()``;
+        the stability guard's ``spectral_radius ()`` of the chosen model and,
+        for the ``R`` better-scoring candidates it rejected (best first),
+        ``unstable_lag_y (R,)``, ``unstable_lag_u (R,)``, ``unstable_per_output
+        (R,)``, ``unstable_lambda (R, D)``, ``unstable_radius (R,)`` and
+        ``unstable_cv_score (R,)``.
 
         Raises:
             ~rgp_zoo.models.base.IncompatibleDataError: controls asked for but
                 absent, or sequences too short for the CV's seed window.
-            FloatingPointError: every candidate's simulation diverged.
+            FloatingPointError: no candidate's CV simulation stayed finite with
+                a stable refit (spectral radius within the tolerance).
         """
         start = time.perf_counter()
         self.check_data(train, config)
@@ -635,9 +771,7 @@ class RidgeAR(Architecture):
                     )
         table = np.stack(table)  # (G, J, K)
         score = table.mean(axis=1)  # (G, K); +inf where a held-out one diverged
-        g, k = np.unravel_index(int(np.argmin(score)), score.shape)
-        best, lam = float(score[g, k]), shared[k]
-        per_output_chosen = False
+        po_score = None
         if config.per_output_lambda:
             # one simulation batch for every lag's combination (padded lags)
             stacked = [
@@ -646,20 +780,41 @@ class RidgeAR(Architecture):
             ]
             po_table = _cv_errors(folds, stacked, *largest).mean(axis=2)  # (J, G)
             po_score = po_table.mean(axis=0)  # (G,)
-            g_po = int(np.argmin(po_score))
-            if po_score[g_po] < best:
-                g, best, lam = g_po, float(po_score[g_po]), po_lambda[g_po]
-                per_output_chosen = True
-        if not math.isfinite(best):
+
+        # the stability guard: best CV score first, the first whose refit is stable
+        n_shared = score.size
+        rejected: list[tuple[int, int, float, float]] = []  # (g, k, ρ, CV score)
+        chosen, cache = None, None
+        for i in _ranked_candidates(score, po_score):
+            g, k = divmod(i, lambdas.size) if i < n_shared else (i - n_shared, -1)
+            best = float(score[g, k] if k >= 0 else po_score[g])
+            if not math.isfinite(best):
+                break
+            lag_y, lag_u = grid[g]
+            if cache is None or cache[0] != g:
+                cache = None  # the previous lag's windows and basis are freed first
+                x, y = _windows(tuple(train), lag_y, lag_u)
+                basis = _ridge_basis(x, y, primal=True)  # the posterior needs all V
+                cache = (g, x, y, basis)
+            _, x, y, basis = cache
+            lam = shared[k] if k >= 0 else po_lambda[g]
+            w, b, dof = basis.weights(np.asarray(lam)[None])
+            radius = spectral_radius(w[0], lag_y, d)
+            if radius <= 1.0 + STABILITY_TOLERANCE:
+                chosen = (g, k, lam, radius)
+                break
+            rejected.append((g, k, radius, best))
+        if chosen is None:
             raise FloatingPointError(
-                "ridge_ar: every (lag, λ) candidate's CV simulation diverged; "
+                "ridge_ar: no (lag, λ) candidate is both finite in its CV simulation "
+                f"and stable (spectral radius <= 1 + {STABILITY_TOLERANCE:g}) when "
+                f"refitted on all training sequences ({len(rejected)} unstable); "
                 f"lags {grid}, λ in [{lambdas[0]:g}, {lambdas[-1]:g}]"
             )
+        g, k, lam, radius = chosen
+        per_output_chosen = k < 0
         lag_y, lag_u = grid[g]
 
-        x, y = _windows(tuple(train), lag_y, lag_u)
-        basis = _ridge_basis(x, y, primal=True)  # the posterior needs all of V
-        w, b, dof = basis.weights(np.asarray(lam)[None])
         mu = np.concatenate([w[0], b[0][None]], axis=0)  # (P+1, D)
         resid = y - x @ w[0] - b[0]
         n = x.shape[0]
@@ -686,6 +841,16 @@ class RidgeAR(Architecture):
             "cv_score": score,
             "cv_sequence_score": table,
             "cv_validation_split": np.asarray(int(validation_split)),
+            "spectral_radius": np.asarray(radius),
+            "unstable_lag_y": np.asarray([grid[r[0]][0] for r in rejected], dtype=int),
+            "unstable_lag_u": np.asarray([grid[r[0]][1] for r in rejected], dtype=int),
+            "unstable_per_output": np.asarray([r[1] < 0 for r in rejected], dtype=int),
+            "unstable_lambda": np.asarray(
+                [shared[r[1]] if r[1] >= 0 else po_lambda[r[0]] for r in rejected],
+                dtype=float,
+            ).reshape(-1, d),
+            "unstable_radius": np.asarray([r[2] for r in rejected], dtype=float),
+            "unstable_cv_score": np.asarray([r[3] for r in rejected], dtype=float),
         }
         if config.per_output_lambda:
             extras["cv_lambda_per_output"] = np.stack(po_lambda)

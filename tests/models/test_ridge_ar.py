@@ -13,7 +13,14 @@ from rgp_zoo.data.windows import narx_dataset, narx_windows
 from rgp_zoo.metrics import score_prediction
 from rgp_zoo.models import get_architecture
 from rgp_zoo.models.base import ConfigError, IncompatibleDataError
-from rgp_zoo.models.ridge_ar import RidgeAR, RidgeARConfig, ridge_path
+from rgp_zoo.models.ridge_ar import (
+    STABILITY_TOLERANCE,
+    RidgeAR,
+    RidgeARConfig,
+    companion_matrix,
+    ridge_path,
+    spectral_radius,
+)
 
 _PHI = (1.5, -0.7)  # a damped oscillation (poles of modulus 0.84)
 
@@ -200,6 +207,93 @@ def test_per_output_penalty_is_recorded_and_used_only_when_it_wins():
         # the noise channel takes a heavier penalty than the dynamic one
         assert ex["lambda"][1] > ex["lambda"][0]
     assert ex["lambda"].shape == (2,)
+
+
+# ------------------------------------------------------------ stability guard
+
+
+def test_companion_matrix_of_a_scalar_ar2():
+    w = np.array([[1.5], [-0.7], [0.3], [9.0]])  # two AR rows, a control, a bias
+    np.testing.assert_array_equal(
+        companion_matrix(w, 2, 1), np.array([[1.5, -0.7], [1.0, 0.0]])
+    )
+    assert spectral_radius(w, 2, 1) == pytest.approx(np.sqrt(0.7), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("lag_y", "d_y", "scale"),
+    [(3, 4, 0.3), (5, 62, 0.05), (20, 20, 0.04), (6, 50, 0.1)],  # dense, Arnoldi
+)
+def test_spectral_radius_equals_numpy_eigvals(lag_y, d_y, scale):
+    rng = np.random.default_rng(lag_y * d_y)
+    w = rng.normal(0.0, scale, (lag_y * d_y + 3, d_y))  # + control and bias rows
+    c = np.zeros((lag_y * d_y, lag_y * d_y))
+    for lag in range(lag_y):  # y_t = Σ_l A_lᵀ y_{t-l}, written out block by block
+        c[:d_y, lag * d_y : (lag + 1) * d_y] = w[lag * d_y : (lag + 1) * d_y].T
+        if lag:
+            c[lag * d_y : (lag + 1) * d_y, (lag - 1) * d_y : lag * d_y] = np.eye(d_y)
+    np.testing.assert_array_equal(companion_matrix(w, lag_y, d_y), c)
+    expected = np.max(np.abs(np.linalg.eigvals(c)))
+    # 1e-9: ARPACK's tol=1e-10 on the Ritz values above 256 states, exact below
+    assert spectral_radius(w, lag_y, d_y) == pytest.approx(expected, rel=1e-9)
+
+
+def _growing_batch(seed, n=5, t=40):
+    """y_t = 1.03 y_{t-1} + noise: its own best short-horizon AR is unstable."""
+    rng = np.random.default_rng(seed)
+    seqs = []
+    for i in range(n):
+        y = np.zeros(t)
+        y[0] = rng.normal(1.0, 0.1)
+        for j in range(1, t):
+            y[j] = 1.03 * y[j - 1] + 0.02 * rng.standard_normal()
+        seqs.append(Sequence(y[:, None], name=f"grow_{i}"))
+    return SequenceBatch(seqs)
+
+
+def test_guard_takes_the_best_stable_candidate_when_the_cv_choice_is_unstable():
+    train = _growing_batch(0)
+    cfg = RidgeARConfig(lag_y_grid=(1, 2), num_lambdas=9, cv_seed_length=5)
+    ex = RidgeAR().fit(train, cfg).extras
+    # known answer by brute force: every candidate refitted on all sequences,
+    # in order of CV score; the first one inside the tolerance is the choice
+    lams = cfg.lambdas
+    order = np.argsort(ex["cv_score"].ravel(), kind="stable")
+    radii = []
+    for i in order:
+        g, k = divmod(int(i), lams.size)
+        lag = int(ex["cv_lag_y"][g])
+        x, y = narx_dataset(train, lag, 0)
+        w, _, _ = ridge_path(x, y, lams[k : k + 1])
+        eig = np.linalg.eigvals(companion_matrix(w[0], lag, 1))
+        radii.append((g, k, float(np.max(np.abs(eig)))))
+    first_stable = next(r for r in radii if r[2] <= 1.0 + STABILITY_TOLERANCE)
+    assert radii[0][2] > 1.02  # the unguarded choice: the growth, ~1.03
+    n_rejected = radii.index(first_stable)
+    assert n_rejected >= 1
+    g, k, radius = first_stable
+    assert int(ex["lag_y"]) == int(ex["cv_lag_y"][g])
+    assert float(ex["lambda"][0]) == lams[k]
+    assert float(ex["spectral_radius"]) == pytest.approx(radius, rel=1e-10)
+    assert float(ex["spectral_radius"]) <= 1.0 + STABILITY_TOLERANCE
+    np.testing.assert_allclose(
+        ex["unstable_radius"], [r[2] for r in radii[:n_rejected]]
+    )
+    np.testing.assert_array_equal(
+        ex["unstable_lag_y"], [int(ex["cv_lag_y"][r[0]]) for r in radii[:n_rejected]]
+    )
+    assert ex["unstable_lambda"].shape == (n_rejected, 1)
+    assert np.all(ex["unstable_cv_score"] <= ex["cv_score"][g, k])
+
+
+def test_guard_leaves_a_stable_cv_choice_alone():
+    ex = RidgeAR().fit(_ar2_batch(0), RidgeARConfig(lag_y_grid=(1, 2, 4))).extras
+    g, k = np.unravel_index(np.argmin(ex["cv_score"]), ex["cv_score"].shape)
+    assert int(ex["lag_y"]) == int(ex["cv_lag_y"][g])
+    assert float(ex["lambda"][0]) == ex["cv_lambda"][k]
+    assert ex["unstable_radius"].shape == (0,)
+    assert ex["unstable_lambda"].shape == (0, 1)
+    assert float(ex["spectral_radius"]) < 1.0  # the AR(2) poles have modulus 0.84
 
 
 # ------------------------------------------------------------ predictions
