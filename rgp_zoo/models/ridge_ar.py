@@ -40,8 +40,9 @@ seeded), which should equal the preset's ``[protocol] seed_length``. With
 at one shared value), and the coupled simulation of that combination is scored
 beside the shared-penalty candidates; the lowest score wins either way.
 
-**Stability guard** (a competent user's check of a fitted linear AR). The
-candidates are taken in order of CV score (ties as the plain argmin would break
+**Stability guard** (a competent user's check of a fitted linear AR; opt-in,
+``stability_guard=True``: without it the best CV score wins and only its
+spectral radius is recorded). The candidates are taken in order of CV score (ties as the plain argmin would break
 them) and each is refitted on all training sequences; the first whose
 :func:`companion_matrix` has spectral radius :math:`\rho \le 1 +`
 :data:`STABILITY_TOLERANCE` (``1e-3``) is the model. The CV alone cannot see an
@@ -99,14 +100,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rgp_zoo.core.config import TrainConfig
+from rgp_zoo.core.config import IDENTITY_WHEN_SET, TrainConfig
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
@@ -183,6 +184,11 @@ class RidgeARConfig:
             scored beside the shared-penalty candidates; the lowest CV score wins.
         weight_uncertainty: each sample path draws its weights from the Gaussian
             posterior (else every path uses the posterior mean; noise only).
+        stability_guard: take the best-scoring candidate whose refit on all
+            training sequences is stable (spectral radius ``<= 1 +``
+            :data:`STABILITY_TOLERANCE`) instead of the best-scoring one. Off by
+            default, so that the committed results of the presets without it keep
+            their meaning; only set, it enters the configuration hash.
     """
 
     lag_y_grid: tuple[int, ...] = (2, 4, 8, 12, 16, 20)
@@ -196,6 +202,7 @@ class RidgeARConfig:
     validation_fraction: float = 0.25
     per_output_lambda: bool = False
     weight_uncertainty: bool = True
+    stability_guard: bool = field(default=False, metadata={IDENTITY_WHEN_SET: True})
 
     def __post_init__(self) -> None:
         _check_int("RidgeARConfig.cv_seed_length", self.cv_seed_length, 1)
@@ -801,16 +808,20 @@ class RidgeAR(Architecture):
             lam = shared[k] if k >= 0 else po_lambda[g]
             w, b, dof = basis.weights(np.asarray(lam)[None])
             radius = spectral_radius(w[0], lag_y, d)
-            if radius <= 1.0 + STABILITY_TOLERANCE:
+            if not config.stability_guard or radius <= 1.0 + STABILITY_TOLERANCE:
                 chosen = (g, k, lam, radius)
                 break
             rejected.append((g, k, radius, best))
         if chosen is None:
+            stable = (
+                f" and stable (spectral radius <= 1 + {STABILITY_TOLERANCE:g}) when "
+                f"refitted on all training sequences ({len(rejected)} unstable)"
+                if config.stability_guard
+                else ""
+            )
             raise FloatingPointError(
-                "ridge_ar: no (lag, λ) candidate is both finite in its CV simulation "
-                f"and stable (spectral radius <= 1 + {STABILITY_TOLERANCE:g}) when "
-                f"refitted on all training sequences ({len(rejected)} unstable); "
-                f"lags {grid}, λ in [{lambdas[0]:g}, {lambdas[-1]:g}]"
+                f"ridge_ar: no (lag, λ) candidate is finite in its CV simulation"
+                f"{stable}; lags {grid}, λ in [{lambdas[0]:g}, {lambdas[-1]:g}]"
             )
         g, k, lam, radius = chosen
         per_output_chosen = k < 0

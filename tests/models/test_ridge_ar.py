@@ -12,7 +12,7 @@ from rgp_zoo.data.toy import sine
 from rgp_zoo.data.windows import narx_dataset, narx_windows
 from rgp_zoo.metrics import score_prediction
 from rgp_zoo.models import get_architecture
-from rgp_zoo.models.base import ConfigError, IncompatibleDataError
+from rgp_zoo.models.base import ConfigError, IncompatibleDataError, config_identity
 from rgp_zoo.models.ridge_ar import (
     STABILITY_TOLERANCE,
     RidgeAR,
@@ -253,7 +253,9 @@ def _growing_batch(seed, n=5, t=40):
 
 def test_guard_takes_the_best_stable_candidate_when_the_cv_choice_is_unstable():
     train = _growing_batch(0)
-    cfg = RidgeARConfig(lag_y_grid=(1, 2), num_lambdas=9, cv_seed_length=5)
+    cfg = RidgeARConfig(
+        lag_y_grid=(1, 2), num_lambdas=9, cv_seed_length=5, stability_guard=True
+    )
     ex = RidgeAR().fit(train, cfg).extras
     # known answer by brute force: every candidate refitted on all sequences,
     # in order of CV score; the first one inside the tolerance is the choice
@@ -286,8 +288,25 @@ def test_guard_takes_the_best_stable_candidate_when_the_cv_choice_is_unstable():
     assert np.all(ex["unstable_cv_score"] <= ex["cv_score"][g, k])
 
 
+def test_guard_off_keeps_the_best_cv_score_and_records_its_radius():
+    train = _growing_batch(0)
+    cfg = RidgeARConfig(lag_y_grid=(1, 2), num_lambdas=9, cv_seed_length=5)
+    ex = RidgeAR().fit(train, cfg).extras
+    g, k = np.unravel_index(np.argmin(ex["cv_score"]), ex["cv_score"].shape)
+    assert int(ex["lag_y"]) == int(ex["cv_lag_y"][g])
+    assert float(ex["lambda"][0]) == ex["cv_lambda"][k]
+    assert float(ex["spectral_radius"]) > 1.02  # the growth is kept, and recorded
+    assert ex["unstable_radius"].shape == (0,)
+    # off is the default and leaves the configuration's identity as it was
+    assert "stability_guard" not in config_identity(cfg)
+    assert config_identity(replace(cfg, stability_guard=True))[
+        "stability_guard"
+    ]
+
+
 def test_guard_leaves_a_stable_cv_choice_alone():
-    ex = RidgeAR().fit(_ar2_batch(0), RidgeARConfig(lag_y_grid=(1, 2, 4))).extras
+    cfg = RidgeARConfig(lag_y_grid=(1, 2, 4), stability_guard=True)
+    ex = RidgeAR().fit(_ar2_batch(0), cfg).extras
     g, k = np.unravel_index(np.argmin(ex["cv_score"]), ex["cv_score"].shape)
     assert int(ex["lag_y"]) == int(ex["cv_lag_y"][g])
     assert float(ex["lambda"][0]) == ex["cv_lambda"][k]
