@@ -1,6 +1,6 @@
 """The reference thesis's result tables, rebuilt from ``results.nc`` (Wang 2018).
 
-Rendered into a suite's page by :func:`rgp_zoo.bench.report.render_markdown` when
+Rendered into a suite's page by :func:`rgp_zoo.bench.markdown.render_markdown` when
 some preset of the suite carries ``[thesis]`` numbers on ``cmu_walk``,
 ``cmu_run`` or ``cmu_walk_run``:
 
@@ -34,11 +34,11 @@ import warnings
 
 import numpy as np
 
-from rgp_zoo.bench.report import (
-    _attr_json,
-    _cell,
-    _fmt,
-    _provenance_line,
+from rgp_zoo.bench.cells import (
+    attr_json,
+    cell,
+    fmt,
+    provenance_line,
     sequence_stats,
     summarise,
 )
@@ -147,7 +147,7 @@ def _block_cells(ds, preset: str, thesis: dict, block: str, var: str) -> list[st
             if di is not None and j < len(seqs)
             else (math.nan, math.nan, 0)
         )
-        text = _cell(m, se, n, n_row)
+        text = cell(m, se, n, n_row)
         if text == "—":
             reason = _status_reason(ds, pi, di)
             if reason == "no value" and d == MIXED and not seqs:
@@ -187,7 +187,7 @@ def _table_4_1(ds, thesis_all: dict) -> list[str]:  # noqa: ANN001
     lines = [
         "### Table 4.1: MSE per test sequence (thesis convention)",
         "",
-        _provenance_line(ds),
+        provenance_line(ds),
         "",
         "Each cell: mean ± standard error over seeds (n shown when fewer than ran) "
         "of the MSE under the thesis's convention (each test sequence normalised "
@@ -214,7 +214,7 @@ def _table_4_2(ds, thesis_all: dict, tables: dict) -> list[str]:  # noqa: ANN001
     lines = [
         "### Table 4.2: latent models by hidden dimension (thesis convention)",
         "",
-        _provenance_line(ds),
+        provenance_line(ds),
         "",
         "Cells as in Table 4.1; the thesis's values are those of its Table 4.2 "
         "(where they differ from its Table 4.1 for the same model, the preset's "
@@ -255,7 +255,7 @@ def _extras(ds, thesis_all: dict) -> list[str]:  # noqa: ANN001
     lines = [
         "### Beyond the thesis: honest scores and foot skate",
         "",
-        _provenance_line(ds),
+        provenance_line(ds),
         "",
         "Per variant and dataset, mean ± standard error over seeds: MSE, NLPD and "
         "CRPS per observation in units normalised with the *training* statistics, "
@@ -281,8 +281,10 @@ def _extras(ds, thesis_all: dict) -> list[str]:  # noqa: ANN001
                     cells.append("— not in results.nc")
                     continue
                 mean, se, n = (a[pi, di] for a in stats[c.name])
-                cell = _cell(float(mean), float(se), int(n), n_row)
-                cells.append(cell if cell != "—" else f"— {_status_reason(ds, pi, di)}")
+                entry = cell(float(mean), float(se), int(n), n_row)
+                if entry == "—":
+                    entry = f"— {_status_reason(ds, pi, di)}"
+                cells.append(entry)
             lines.append(f"| `{p}` | {d} | {n_row} | " + " | ".join(cells) + " |")
     if "foot_skate_truth" in ds:
         for d in (WALK, RUN, MIXED):
@@ -297,7 +299,7 @@ def _extras(ds, thesis_all: dict) -> list[str]:  # noqa: ANN001
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ref = float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
-            cells = [""] * (len(cols) - 1) + [_fmt(ref)]
+            cells = [""] * (len(cols) - 1) + [fmt(ref)]
             lines.append(
                 f"| recorded test frames | {d} | | " + " | ".join(cells) + " |"
             )
@@ -310,8 +312,8 @@ def thesis_sections(ds) -> list[str]:  # noqa: ANN001
     Args:
         ds: a ``results.nc`` Dataset (see :mod:`rgp_zoo.bench.store`).
     """
-    thesis_all = _attr_json(ds, "thesis", {})
-    tables = _attr_json(ds, "thesis_tables", {})
+    thesis_all = attr_json(ds, "thesis", {})
+    tables = attr_json(ds, "thesis_tables", {})
     if not any(d in v for v in thesis_all.values() for d in (WALK, RUN, MIXED)):
         return []
     return [

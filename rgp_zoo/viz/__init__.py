@@ -1,0 +1,1 @@
+"""Plots: prediction bands, results figures, skeleton strips and animations."""

@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 from bench_helpers import REPO, write_preset, write_suite
 
+from rgp_zoo.bench.cells import provenance_line
 from rgp_zoo.bench.errors import BenchError
 from rgp_zoo.bench.provenance import check_clean_output, git_commit
-from rgp_zoo.bench.report import _provenance_line, render_markdown
+from rgp_zoo.bench.report import render_markdown
 from rgp_zoo.bench.runner import run_suite
 from rgp_zoo.bench.spec import check_suite, load_suite
 from rgp_zoo.bench.store import FORMAT_VERSION, assemble, read_results
@@ -165,7 +166,7 @@ def test_results_list_every_command_that_contributed(tiny, tmp_path, doubles) ->
     assert f"`{first}` at commit `{short}` (2 tasks); " in toy_line
     assert f"`{second}` at commit `{short}` (2 tasks)_" in toy_line
     # a line over every dataset (the thesis tables'): 4 + 2 tasks
-    whole = _provenance_line(ds)
+    whole = provenance_line(ds)
     assert f"`{first}` at commit `{short}` (4 tasks); `{second}`" in whole
 
 
@@ -217,7 +218,7 @@ def test_old_results_keep_their_provenance_line() -> None:
     # resumed by this harness: the old task is named as such beside the new one
     new = {**_old_record(1), "command": "python -m rgp_zoo.bench run", "dirty": False}
     new["commit"] = "abcdefabcdefabcdef"
-    line = _provenance_line(_assemble([_old_record(), new], attrs), 0)
+    line = provenance_line(_assemble([_old_record(), new], attrs), 0)
     assert line.endswith(
         "tasks from 2 commands: a command not recorded (older harness) at commit "
         "`0123456789ab` (1 task); `python -m rgp_zoo.bench run` at commit "

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rgp_zoo.bench.report import _fmt, render_markdown
+from rgp_zoo.bench.cells import fmt
+from rgp_zoo.bench.report import render_markdown
 from rgp_zoo.bench.store import assemble, read_results, write_results
 from rgp_zoo.bench.thesis_tables import thesis_sections
 
@@ -109,9 +110,9 @@ def _results(tmp_path: Path):  # noqa: ANN202
 
 def _expected(p: int, d: int, q: int, seeds=(0, 1, 2)) -> str:
     v = np.array([_value(p, d, s, q) for s in seeds])
-    text = _fmt(float(v.mean()))
+    text = fmt(float(v.mean()))
     if len(v) > 1:
-        text += f" ± {_fmt(float(v.std(ddof=1) / math.sqrt(len(v))))}"
+        text += f" ± {fmt(float(v.std(ddof=1) / math.sqrt(len(v))))}"
     return text
 
 
