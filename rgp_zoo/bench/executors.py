@@ -1,6 +1,6 @@
 """Executors: where tasks run. Results are identical whatever the executor.
 
-Every executor calls the same :func:`rgp_zoo.bench.runner.execute_task` on the same
+Every executor calls the same :func:`rgp_zoo.bench.tasks.execute_task` on the same
 payload (data included, so workers need no files), and every task's seed comes from
 its key, so only timings differ between executors. Records are written by the
 parent process only (one writer, no shared file system needed for Dask).
@@ -63,7 +63,7 @@ class LocalExecutor:
 
     def run(self, payloads: list, on_done: OnDone) -> None:
         """Run every payload in order until ``on_done`` returns False."""
-        from rgp_zoo.bench.runner import execute_task, timeout_record
+        from rgp_zoo.bench.tasks import execute_task, timeout_record
 
         for pl in payloads:
             t0 = time.perf_counter()
@@ -131,7 +131,7 @@ def _worker_main(conn, threads: int | None = None) -> None:  # noqa: ANN001 - a 
     _limit_threads(threads)
     import jax  # noqa: F401 - pay the import before the first task's clock starts
 
-    from rgp_zoo.bench.runner import execute_task
+    from rgp_zoo.bench.tasks import execute_task
 
     conn.send("ready")
     while True:
@@ -200,7 +200,7 @@ class ProcessExecutor:
         """Run the payloads on the pool until done or ``on_done`` returns False."""
         from multiprocessing.connection import wait
 
-        from rgp_zoo.bench.runner import timeout_record
+        from rgp_zoo.bench.tasks import timeout_record
 
         queue = list(payloads)
         spawned = [self._spawn() for _ in range(min(self.jobs, len(queue)))]
@@ -330,7 +330,7 @@ class DaskExecutor:
         """Submit the payloads; call ``on_done`` as they complete."""
         from distributed import wait
 
-        from rgp_zoo.bench.runner import execute_task, timeout_record
+        from rgp_zoo.bench.tasks import execute_task, timeout_record
 
         client, cluster = self.connect()
         try:

@@ -3,7 +3,8 @@
 A task is one (preset, dataset, seed index). Its PRNG seed is a stable hash of its
 key (:func:`task_seed`), so it does not depend on the order, the executor, or which
 other tasks run. :func:`execute_task` runs the protocol for one task and always
-returns a record (it never raises for a task's own failure):
+returns a record (it never raises for a task's own failure; the task's own code
+is :mod:`rgp_zoo.bench.tasks`):
 
 * ``status``: ``ok``; ``diverged`` (the fit raised a ``DivergenceError`` or the
   forecast is non-finite); ``failed`` (any other exception, or the wall-clock limit);
@@ -26,25 +27,24 @@ rest on an executor, stores each record as it arrives and assembles
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
-import signal
 import sys
-import threading
-import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from rgp_zoo.bench.errors import TaskTimeoutError
-from rgp_zoo.bench.presets import Preset, canonical_hash
+from rgp_zoo.bench.presets import canonical_hash
 from rgp_zoo.bench.protocol import PROTOCOL_VERSION
 from rgp_zoo.bench.spec import Registries, SuitePlan
 from rgp_zoo.bench.store import FORMAT_VERSION, ResultStore, assemble, write_results
+from rgp_zoo.bench.tasks import (
+    Task,
+    TaskPayload,
+    data_fingerprint,
+    execute_task,
+    task_seed,
+)
 
 __all__ = [
     "RunSummary",
@@ -55,213 +55,6 @@ __all__ = [
     "run_suite",
     "task_seed",
 ]
-
-
-def task_seed(preset: str, dataset: str, seed_index: int) -> int:
-    """A stable 31-bit seed from the task key (SHA-256, not Python's ``hash``)."""
-    key = f"{preset}/{dataset}/{seed_index}".encode()
-    return int.from_bytes(hashlib.sha256(key).digest()[:4], "big") & 0x7FFFFFFF
-
-
-@dataclass(frozen=True)
-class Task:
-    """One (preset, dataset, seed index)."""
-
-    preset: str
-    dataset: str
-    seed_index: int
-
-    @property
-    def key(self) -> str:
-        """``preset/dataset/seed<i>``."""
-        return f"{self.preset}/{self.dataset}/seed{self.seed_index}"
-
-    @property
-    def seed(self) -> int:
-        """The task's PRNG seed."""
-        return task_seed(self.preset, self.dataset, self.seed_index)
-
-
-def data_fingerprint(dataset: Any) -> str:
-    """Hash of a dataset's arrays (a regenerated or edited dataset recomputes)."""
-    h = hashlib.sha256()
-    for split in (dataset.train, dataset.test):
-        for s in split:
-            h.update(s.name.encode())
-            h.update(np.ascontiguousarray(s.y).tobytes())
-            if s.u is not None:
-                h.update(np.ascontiguousarray(s.u).tobytes())
-    return h.hexdigest()[:16]
-
-
-@dataclass(frozen=True)
-class TaskPayload:
-    """Everything a worker needs to run one task (picklable)."""
-
-    task: Task
-    task_hash: str
-    config_hash: str
-    preset: Preset
-    train: Any
-    test: Any
-    registries: Registries
-    num_paths: int
-    horizon: int | None
-    levels: tuple[float, ...]
-    budget: Any
-    timeout_s: float
-    x64: bool = True
-    svi_progress: bool = False
-    commit: str = ""
-    skeleton: Any = None
-    restarts: int = 1
-    k_step: int | None = None
-    calibration: Any = None
-
-
-def _error_line(exc: BaseException) -> str:
-    text = f"{type(exc).__name__}: {exc}".strip()
-    return text.splitlines()[0] if "\n" not in text[:500] else text[:500]
-
-
-class _SoftTimeout:
-    """SIGALRM-based limit (main thread only; elsewhere the executor enforces it)."""
-
-    def __init__(self, seconds: float) -> None:
-        self.seconds = seconds
-        self.active = (
-            hasattr(signal, "SIGALRM")
-            and threading.current_thread() is threading.main_thread()
-        )
-
-    def _raise(self, signum, frame) -> None:  # noqa: ANN001
-        raise TaskTimeoutError(
-            f"task exceeded its wall-clock limit of {self.seconds:g} s"
-        )
-
-    def __enter__(self) -> _SoftTimeout:
-        if self.active:
-            self._old = signal.signal(signal.SIGALRM, self._raise)
-            signal.setitimer(signal.ITIMER_REAL, self.seconds)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.active:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self._old)
-
-
-def base_record(payload: TaskPayload) -> dict[str, Any]:
-    """The identifying part of a task's record."""
-    t = payload.task
-    return {
-        "format_version": FORMAT_VERSION,
-        "key": {"preset": t.preset, "dataset": t.dataset, "seed": t.seed_index},
-        "task_seed": t.seed,
-        "task_hash": payload.task_hash,
-        "config_hash": payload.config_hash,
-        "architecture": payload.preset.architecture,
-        "seed_length": payload.preset.protocol.seed_length,
-        "protocol_version": PROTOCOL_VERSION,
-        "levels": list(payload.levels),
-        "commit": payload.commit,
-        "timeout_s": payload.timeout_s,
-        "status": "failed",
-        "error": "",
-        "traceback": "",
-        "fit_seconds": None,
-        "compile_seconds": None,
-        "predict_seconds": None,
-        "wall_seconds": None,
-        "elbo_trace": [],
-        "metrics": {},
-        "per_step": {},
-        "per_sequence": {},
-        "deterministic": False,
-    }
-
-
-def timeout_record(payload: TaskPayload, seconds: float, how: str) -> dict[str, Any]:
-    """A ``failed`` record for a task that ran past its limit."""
-    rec = base_record(payload)
-    rec["error"] = (
-        f"TaskTimeoutError: exceeded the wall-clock limit of "
-        f"{payload.timeout_s:g} s ({how})"
-    )
-    rec["wall_seconds"] = seconds
-    rec["finished_at"] = time.time()
-    return rec
-
-
-def execute_task(payload: TaskPayload) -> tuple[dict[str, Any], dict | None]:
-    """Run one task; return ``(record, samples)`` — never raises for the task's failure.
-
-    ``samples`` maps test-sequence name → (paths, truth) in original units, or is
-    ``None`` when the task did not finish.
-    """
-    if payload.x64:
-        import rgp_zoo
-
-        rgp_zoo.enable_x64()
-    from rgp_zoo.bench.protocol import evaluate
-
-    rec = base_record(payload)
-    t0 = time.perf_counter()
-    samples = None
-    try:
-        with _SoftTimeout(payload.timeout_s):
-            arch = payload.registries.get_architecture(payload.preset.architecture)
-            train_config = payload.preset.train_config(
-                payload.budget, progress=payload.svi_progress
-            )
-            res = evaluate(
-                arch,
-                payload.preset,
-                payload.train,
-                payload.test,
-                train_config=train_config,
-                seed=payload.task.seed,
-                num_paths=payload.num_paths,
-                horizon=payload.horizon,
-                levels=payload.levels,
-                skeleton=payload.skeleton,
-                restarts=payload.restarts,
-                k_step=payload.k_step,
-                calibration=payload.calibration,
-            )
-        if payload.calibration is not None:  # only then: old records keep their keys
-            rec.update(
-                calibration=res.calibration,
-                calibration_seconds=res.calibration_seconds,
-            )
-        rec.update(
-            metrics=res.metrics,
-            per_step=res.per_step,
-            per_sequence=res.per_sequence,
-            elbo_trace=res.elbo_trace,
-            fit_seconds=res.fit_seconds,
-            compile_seconds=res.compile_seconds,
-            predict_seconds=res.predict_seconds,
-            deterministic=res.deterministic,
-        )
-        if math.isfinite(res.metrics.get("mse", math.nan)):
-            rec["status"] = "ok"
-        else:
-            rec["status"] = "diverged"
-            rec["error"] = "non-finite forecast: the headline MSE is not finite"
-        samples = res.samples
-    except KeyboardInterrupt:
-        raise
-    except BaseException as exc:  # noqa: BLE001 - every failure becomes a record
-        diverged = any(
-            c.__name__.endswith("DivergenceError") for c in type(exc).__mro__
-        )
-        rec["status"] = "diverged" if diverged else "failed"
-        rec["error"] = _error_line(exc)
-        rec["traceback"] = traceback.format_exc(limit=20)
-    rec["wall_seconds"] = time.perf_counter() - t0
-    rec["finished_at"] = time.time()
-    return rec, samples
 
 
 @dataclass
@@ -490,14 +283,14 @@ def run_suite(
 
     from rgp_zoo.bench import executors as ex
     from rgp_zoo.bench.provenance import check_clean_output, command_line, git_commit
-    from rgp_zoo.bench.provenance import provenance as collect
+    from rgp_zoo.bench.summary import summary_context
 
     plan.raise_for_problems()
-    suite = plan.suite
     registries = registries or Registries()
     if timeout_override is not None:
-        suite = dataclasses.replace(suite, task_timeout_s=float(timeout_override))
+        suite = dataclasses.replace(plan.suite, task_timeout_s=float(timeout_override))
         plan = dataclasses.replace(plan, suite=suite)
+    suite = plan.suite
     run_command = command or (provenance or {}).get("command") or command_line()
     selected = set(suite.restrict(only).pairs()) if only else None
     check_clean_output(out, allow_dirty=allow_dirty)
@@ -511,31 +304,9 @@ def run_suite(
         commit=commit,
     )
     summary = RunSummary(skipped=list(plan.skipped))
-    records: dict[tuple[str, str, int], dict] = {}
-    pending: list[TaskPayload] = []
-    longer: list[str] = []
     store = ResultStore(out, suite.name, command=run_command)
     with store:  # the folder's lock, held until the results are written
-        for pl in payloads:
-            t = pl.task
-            old = store.load(t.preset, t.dataset, t.seed_index)
-            if (
-                old is not None
-                and old.get("task_hash") == pl.task_hash
-                and (old["status"] == "ok" or not retry_failed)
-                and not _timed_out_under_shorter_limit(old, pl.timeout_s)
-            ):
-                records[(t.preset, t.dataset, t.seed_index)] = old
-                summary.reused.append(old)
-            else:
-                if old is not None and _timed_out_under_shorter_limit(
-                    old, pl.timeout_s
-                ):
-                    longer.append(
-                        f"[retry] {t.key}: failed at the {old['timeout_s']:g} s limit; "
-                        f"the limit is now {pl.timeout_s:g} s"
-                    )
-                pending.append(pl)
+        records, pending, longer = _split_stored(store, payloads, summary, retry_failed)
         if selected is not None:
             pending = [
                 pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected
@@ -550,26 +321,8 @@ def run_suite(
             dynamic_ncols=True,
         )
         say = echo or (lambda s: bar.write(s, file=sys.stderr))
-        for p, d, reason in plan.skipped:
-            say(f"[skipped] {p}/{d}: {reason}")
-        for why in store.rejected:
-            say(f"[corrupt] {why}; the task is re-run")
-        for line in longer:
-            say(line)
-        if summary.reused:
-            n_bad = sum(r["status"] != "ok" for r in summary.reused)
-            say(
-                f"{len(summary.reused)} task(s) already finished in {out} (reused"
-                + (
-                    f"; {n_bad} of them failed — --retry-failed re-runs them)"
-                    if n_bad
-                    else ")"
-                )
-            )
+        _announce(say, plan, store, longer, summary.reused, out)
         stop = {"flag": False}
-
-        from rgp_zoo.bench.summary import summary_context
-
         contexts = {d: summary_context(ds) for d, ds in plan.datasets.items()}
 
         def on_done(payload: TaskPayload, rec: dict, samples: dict | None) -> bool:
@@ -595,62 +348,144 @@ def run_suite(
             _merge_stored(store, payloads, records)
             _backfill_summaries(store, records, contexts, say)
             summary.stopped_early = stop["flag"] and len(summary.ran) < len(pending)
-            attrs = dict(provenance or collect())
-            attrs["command"] = run_command
-            # the commit the run's code came from, taken before it wrote anything:
-            # at this point the run's own outputs (tracked results files) make the
-            # tree look modified
-            attrs["commit"] = commit
-            attrs.update(
-                suite=suite.name,
-                suite_hash=suite.hash,
-                suite_file=str(suite.path.name if suite.path else ""),
-                suite_description=suite.description,
-                metrics=list(suite.metrics),
-                preset_config_hashes=plan.config_hashes,
-                preset_descriptions={
-                    p: pr.description for p, pr in plan.presets.items()
-                },
-                preset_configs={
-                    p: plan.presets[p].resolved(plan.architectures[p], suite.budget)
-                    for p in plan.presets
-                },
-                thesis={p: pr.thesis for p, pr in plan.presets.items() if pr.thesis},
-                thesis_tables={
-                    p: pr.thesis_tables
-                    for p, pr in plan.presets.items()
-                    if pr.thesis_tables
-                },
-                seed_length={
-                    p: pr.protocol.seed_length for p, pr in plan.presets.items()
-                },
-                normalisation={
-                    p: pr.protocol.normalisation for p, pr in plan.presets.items()
-                },
-                num_paths=suite.num_paths,
-            )
-            cal = suite.calibration_settings
-            if cal is not None:  # only then: older results keep their attributes
-                attrs["calibration"] = {"method": cal.method, "fraction": cal.fraction}
-            if suite.preset_seeds:
-                attrs["preset_seeds"] = {
-                    p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)
-                }
-            if plan.overrides:
-                attrs["config_overrides"] = {
-                    f"{p}/{d}": ch for (p, d), ch in sorted(plan.overrides.items())
-                }
-            ds = assemble(
-                records,
-                presets=list(suite.presets),
-                datasets=list(suite.datasets),
-                seeds=suite.seeds,
-                levels=suite.levels,
-                config_hashes=plan.config_hashes,
-                groups=plan.groups,
-                skipped={(p, d): r for p, d, r in plan.skipped},
-                attrs=attrs,
-            )
-            summary.results_path = store.root / "results.nc"
-            write_results(ds, summary.results_path)
+            attrs = _results_attrs(plan, provenance, run_command, commit)
+            summary.results_path = _write_suite_results(store, plan, records, attrs)
     return summary
+
+
+def _split_stored(
+    store: ResultStore,
+    payloads: list[TaskPayload],
+    summary: RunSummary,
+    retry_failed: bool,
+) -> tuple[dict[tuple[str, str, int], dict], list[TaskPayload], list[str]]:
+    """Stored records to reuse (appended to ``summary.reused``) and tasks to run.
+
+    Returns:
+        ``(records, pending, longer)``: the reused records by task key, the
+        payloads still to run, and a line per task re-run because it failed at a
+        shorter wall-clock limit than today's.
+    """
+    records: dict[tuple[str, str, int], dict] = {}
+    pending: list[TaskPayload] = []
+    longer: list[str] = []
+    for pl in payloads:
+        t = pl.task
+        old = store.load(t.preset, t.dataset, t.seed_index)
+        if (
+            old is not None
+            and old.get("task_hash") == pl.task_hash
+            and (old["status"] == "ok" or not retry_failed)
+            and not _timed_out_under_shorter_limit(old, pl.timeout_s)
+        ):
+            records[(t.preset, t.dataset, t.seed_index)] = old
+            summary.reused.append(old)
+        else:
+            if old is not None and _timed_out_under_shorter_limit(old, pl.timeout_s):
+                longer.append(
+                    f"[retry] {t.key}: failed at the {old['timeout_s']:g} s limit; "
+                    f"the limit is now {pl.timeout_s:g} s"
+                )
+            pending.append(pl)
+    return records, pending, longer
+
+
+def _announce(
+    say: Callable[[str], None],
+    plan: SuitePlan,
+    store: ResultStore,
+    longer: list[str],
+    reused: list[dict],
+    out: str | Path,
+) -> None:
+    """Status lines before the run: skipped pairs, corrupt records, reuse."""
+    for p, d, reason in plan.skipped:
+        say(f"[skipped] {p}/{d}: {reason}")
+    for why in store.rejected:
+        say(f"[corrupt] {why}; the task is re-run")
+    for line in longer:
+        say(line)
+    if reused:
+        n_bad = sum(r["status"] != "ok" for r in reused)
+        say(
+            f"{len(reused)} task(s) already finished in {out} (reused"
+            + (
+                f"; {n_bad} of them failed — --retry-failed re-runs them)"
+                if n_bad
+                else ")"
+            )
+        )
+
+
+def _results_attrs(
+    plan: SuitePlan,
+    provenance: dict[str, Any] | None,
+    run_command: str,
+    commit: str,
+) -> dict[str, Any]:
+    """The attributes of ``results.nc``: provenance, the suite and its presets."""
+    from rgp_zoo.bench.provenance import provenance as collect
+
+    suite = plan.suite
+    attrs = dict(provenance or collect())
+    attrs["command"] = run_command
+    # the commit the run's code came from, taken before it wrote anything:
+    # at this point the run's own outputs (tracked results files) make the
+    # tree look modified
+    attrs["commit"] = commit
+    attrs.update(
+        suite=suite.name,
+        suite_hash=suite.hash,
+        suite_file=str(suite.path.name if suite.path else ""),
+        suite_description=suite.description,
+        metrics=list(suite.metrics),
+        preset_config_hashes=plan.config_hashes,
+        preset_descriptions={p: pr.description for p, pr in plan.presets.items()},
+        preset_configs={
+            p: plan.presets[p].resolved(plan.architectures[p], suite.budget)
+            for p in plan.presets
+        },
+        thesis={p: pr.thesis for p, pr in plan.presets.items() if pr.thesis},
+        thesis_tables={
+            p: pr.thesis_tables for p, pr in plan.presets.items() if pr.thesis_tables
+        },
+        seed_length={p: pr.protocol.seed_length for p, pr in plan.presets.items()},
+        normalisation={p: pr.protocol.normalisation for p, pr in plan.presets.items()},
+        num_paths=suite.num_paths,
+    )
+    cal = suite.calibration_settings
+    if cal is not None:  # only then: older results keep their attributes
+        attrs["calibration"] = {"method": cal.method, "fraction": cal.fraction}
+    if suite.preset_seeds:
+        attrs["preset_seeds"] = {
+            p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)
+        }
+    if plan.overrides:
+        attrs["config_overrides"] = {
+            f"{p}/{d}": ch for (p, d), ch in sorted(plan.overrides.items())
+        }
+    return attrs
+
+
+def _write_suite_results(
+    store: ResultStore,
+    plan: SuitePlan,
+    records: dict[tuple[str, str, int], dict],
+    attrs: dict[str, Any],
+) -> Path:
+    """Assemble every record into ``results.nc`` in the store's folder."""
+    suite = plan.suite
+    ds = assemble(
+        records,
+        presets=list(suite.presets),
+        datasets=list(suite.datasets),
+        seeds=suite.seeds,
+        levels=suite.levels,
+        config_hashes=plan.config_hashes,
+        groups=plan.groups,
+        skipped={(p, d): r for p, d, r in plan.skipped},
+        attrs=attrs,
+    )
+    path = store.root / "results.nc"
+    write_results(ds, path)
+    return path
