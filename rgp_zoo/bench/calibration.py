@@ -59,7 +59,9 @@ from typing import Any
 
 import numpy as np
 
+from rgp_zoo.bench.forecasting import fit_preset, simulate_honest
 from rgp_zoo.bench.scoring import moving_channels, score_paths
+from rgp_zoo.bench.units import delayed_batch, mean_or_nan
 from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.metrics.recalibration import (
     fit_horizon_spread_factors,
@@ -303,8 +305,6 @@ def fit_calibration(
         CalibrationError: see :func:`calibration_folds`, or no calibration
             forecast has a spread (fewer than two finite paths, no moving channel).
     """
-    from rgp_zoo.bench.protocol import _delayed_batch, fit_preset, simulate_honest
-
     t0 = time.perf_counter()
     L = preset.protocol.seed_length
     held: list[tuple[np.ndarray, np.ndarray]] = []
@@ -329,7 +329,7 @@ def fit_calibration(
             horizon=horizon,
             seed_prefix="calibration/",
         )
-        moving = moving_channels(_delayed_batch(fit_on, preset.protocol))
+        moving = moving_channels(delayed_batch(fit_on, preset.protocol))
         held += _moving_held_out(sims, moving, L)
         names += [s.name for s in simulate]
     if not held:
@@ -412,10 +412,8 @@ def apply_calibration(
         train: the training split (moving channels), original units.
         levels: coverage levels.
     """
-    from rgp_zoo.bench.protocol import _delayed_batch, _mean
-
     L = preset.protocol.seed_length
-    moving = moving_channels(_delayed_batch(train, preset.protocol))
+    moving = moving_channels(delayed_batch(train, preset.protocol))
     nan = float("nan")
     K = len(levels)
     seq: dict[str, list[Any]] = {}
@@ -474,7 +472,7 @@ def apply_calibration(
         if k.startswith("coverage_"):
             result.metrics[k] = np.asarray(v, float).reshape(-1, K).mean(0).tolist()
         else:
-            result.metrics[k] = _mean(v)
+            result.metrics[k] = mean_or_nan(v)
         result.per_sequence[k] = v
     result.metrics["spread_factor"] = calibration.spread_factor if calibration else nan
     for k, arrs in steps.items():

@@ -66,6 +66,14 @@ from typing import Any
 
 import numpy as np
 
+from rgp_zoo.bench.calibration import apply_calibration, fit_calibration
+from rgp_zoo.bench.forecasting import (
+    best_start,
+    fit_preset,
+    k_step_scores,
+    restart_seeds,
+    simulate_honest,
+)
 from rgp_zoo.bench.scoring import (
     PLAUSIBILITY_SCORES,
     is_frozen,
@@ -76,8 +84,24 @@ from rgp_zoo.bench.scoring import (
     sequence_seed,
     summarise,
 )
-from rgp_zoo.data.errors import WindowError
-from rgp_zoo.data.normalise import Normaliser, fit_normalisers, normalise_batch
+from rgp_zoo.bench.units import (
+    autonomous_control,
+    delay_inputs,
+    delayed_batch,
+    finite_or_nan,
+    forecast_foot_skate,
+    forecast_horizon,
+    honest_and_model_units,
+    honest_normaliser,
+    is_derived_control,
+    mean_or_nan,
+    per_step_mean,
+    resolved_input_delay,
+    seed_centred,
+    training_stat_control,
+    window_mean_spread,
+)
+from rgp_zoo.data.normalise import Normaliser, fit_normalisers
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 
 __all__ = [
@@ -94,7 +118,9 @@ __all__ = [
     "fit_preset",
     "restart_seeds",
     "score_fitted",
+    "seed_centred",
     "simulate_honest",
+    "window_mean_spread",
 ]
 
 # how tasks are simulated and scored: part of every task's hash, so records scored
@@ -149,227 +175,6 @@ class ProtocolResult:
     )
     calibration: dict[str, Any] | None = None
     calibration_seconds: float | None = None
-
-
-def honest_normaliser(
-    train: SequenceBatch, scheme: str, normalise_u: bool
-) -> Normaliser:
-    """Pooled training-set statistics (identity for ``none``).
-
-    Kept for scripts that normalise a whole training set at once; the protocol
-    itself uses :func:`model_normalisers` (per class where labelled).
-    """
-    if scheme == "none":
-        return Normaliser.identity(train.D_y, train.D_u)
-    return Normaliser.fit(list(train), normalise_u=normalise_u)
-
-
-def model_normalisers(
-    train: SequenceBatch, test: SequenceBatch, scheme: str, normalise_u: bool
-) -> list[Normaliser]:
-    """Per test sequence, the map into the model's units from training data only.
-
-    ``global``/``per_class``/``none``: the preset's own scheme w.r.t. the training
-    set. ``per_sequence`` (whose test statistics a forecaster cannot know): the
-    honest scoring statistics (training statistics of the sequence's class), with
-    the controls' training statistics when ``normalise_u``.
-    """
-    if scheme != "per_sequence":
-        return fit_normalisers(test, scheme, reference=train, normalise_u=normalise_u)
-    out = []
-    for norm, seq in zip(scoring_normalisers(train, test, "honest"), test, strict=True):
-        if normalise_u and seq.has_control:
-            ref = [s for s in train if s.label == seq.label] or list(train)
-            u_stats = Normaliser.fit(ref, normalise_u=True)
-            norm = dataclasses.replace(norm, u_mean=u_stats.u_mean, u_std=u_stats.u_std)
-        out.append(norm)
-    return out
-
-
-# departures of a seed window's mean within this many training spreads are read as
-# motion, not as a person's offset. narx_mocap, seed 0, honest MSE over the 56
-# moving channels on 35_05-08 / 02_01: training centring 0.449 0.438 0.458 0.689
-# / 18.5; 1 spread 0.532 0.666 0.600 0.787 / 3.61; 3 spreads 0.449 0.438 0.458
-# 0.693 / 3.64
-OFFSET_SPREADS = 3.0
-
-
-def window_mean_spread(train: SequenceBatch, seed_length: int) -> np.ndarray:
-    """How far a seed window's mean strays from the training mean, per channel.
-
-    The RMS deviation of every ``L``-frame window mean of the training sequences
-    from their pooled mean, ``(D_y,)``.
-    """
-    y = [np.asarray(s.y, dtype=np.float64) for s in train]
-    mu = np.concatenate(y).mean(axis=0)
-    devs = []
-    for v in y:
-        if v.shape[0] < seed_length or seed_length < 1:
-            continue
-        c = np.cumsum(np.vstack([np.zeros((1, v.shape[1])), v]), axis=0)
-        means = (c[seed_length:] - c[:-seed_length]) / seed_length
-        devs.append(means - mu)
-    if not devs:
-        return np.zeros(mu.shape)
-    return np.sqrt(np.mean(np.concatenate(devs) ** 2, axis=0))
-
-
-def seed_centred(
-    norm: Normaliser,
-    seq: Sequence,
-    seed_length: int,
-    spread: np.ndarray | None = None,
-) -> Normaliser:
-    """``norm`` with each output's offset moved towards ``seq``'s seed window.
-
-    Only the first ``seed_length`` frames, which the forecaster is given, are
-    read; the scale stays the training one.
-
-    Args:
-        norm: the training-statistics normaliser.
-        seq: the test sequence.
-        seed_length: ``L``.
-        spread: ``None``: the offset is the seed window's mean. Else ``(D_y,)``
-            from :func:`window_mean_spread`: the departure ``d`` of the seed mean
-            from the training mean is shrunk to ``max(0, 1 − (k·spread)²/d²)·d``
-            with ``k =`` :data:`OFFSET_SPREADS`, so a departure within what
-            training windows show moves nothing and a person's constant offset
-            far beyond it is removed.
-    """
-    if seed_length < 1:
-        return norm
-    seed_mean = np.asarray(seq.y[:seed_length], dtype=np.float64).mean(axis=0)
-    if spread is None:
-        return dataclasses.replace(norm, y_mean=seed_mean)
-    d = seed_mean - norm.y_mean
-    bound = OFFSET_SPREADS * np.asarray(spread, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        keep = np.where(d != 0, np.maximum(0.0, 1.0 - bound**2 / d**2), 0.0)
-    return dataclasses.replace(norm, y_mean=norm.y_mean + keep * d)
-
-
-def is_derived_control(seq: Sequence) -> bool:
-    """Whether ``seq.u`` is the root delta of its own outputs (thesis eq. 4.2).
-
-    Such a control is computed from the future outputs: a forecast that reads it
-    reads ground truth. It is recognised by its channel names, ``d_<y name>`` of
-    the root channels (:func:`rgp_zoo.data.mocap.control.root_delta_names`).
-    """
-    from rgp_zoo.data.mocap.channels import ROOT_CHANNELS
-    from rgp_zoo.data.mocap.control import root_delta_names
-
-    if seq.u is None or len(seq.y_names) <= max(ROOT_CHANNELS):
-        return False
-    return tuple(seq.u_names) == root_delta_names(seq.y_names)
-
-
-def _training_stat_control(seq: Sequence, norm: Normaliser) -> Sequence:
-    """The root-delta control recomputed with training statistics ``norm``."""
-    from rgp_zoo.data.mocap.control import root_delta_control
-
-    return seq.with_arrays(seq.y, root_delta_control(seq.y, normaliser=norm))
-
-
-def resolved_input_delay(protocol: Any, seq: Sequence) -> int:
-    """The preset's ``input_delay``, or the data's convention when unset.
-
-    ``0`` (feedthrough) for a control derived from the outputs of the same frame
-    (:func:`is_derived_control`), ``1`` (strictly causal) for an exogenous input;
-    ``0`` for data without controls (nothing to shift).
-    """
-    delay = getattr(protocol, "input_delay", None)
-    if seq.u is None:
-        return 0
-    if delay is None:
-        return 0 if is_derived_control(seq) else 1
-    return int(delay)
-
-
-def delay_inputs(seq: Sequence, delay: int) -> Sequence:
-    """``seq`` with controls shifted ``delay`` steps later: ``u'_t = u_{t−delay}``.
-
-    With ``delay = 1`` a model's control window ``u'_t … u'_{t−L_u+1}`` is the
-    strictly causal ``u_{t−1} … u_{t−L_u}``. The first ``delay`` rows, whose
-    inputs precede the record, repeat ``u_0``.
-    """
-    if delay == 0 or seq.u is None:
-        return seq
-    u = np.asarray(seq.u)
-    shifted = np.concatenate([np.repeat(u[:1], delay, axis=0), u[:-delay]], axis=0)
-    return seq.with_arrays(seq.y, shifted)
-
-
-def _delayed_batch(batch: SequenceBatch, protocol: Any) -> SequenceBatch:
-    return SequenceBatch(
-        delay_inputs(s, resolved_input_delay(protocol, s)) for s in batch
-    )
-
-
-def autonomous_control(u: np.ndarray, seed_length: int) -> np.ndarray:
-    """The control a forecaster has at test time: the seed window's mean step.
-
-    Args:
-        u: ``(T, D_u)`` root-delta control (row 0 is zero by construction).
-        seed_length: ``L``; rows ``1 … L−1`` are known.
-
-    Returns:
-        ``(T, D_u)``: the first ``L`` rows of ``u``, then their mean (over rows
-        ``1 … L−1``) held constant.
-    """
-    u = np.asarray(u, dtype=float)
-    known = u[1:seed_length] if seed_length > 1 else u[:seed_length]
-    held = known.mean(axis=0) if known.size else np.zeros(u.shape[1])
-    out = u.copy()
-    out[seed_length:] = held
-    return out
-
-
-def forecast_foot_skate(
-    values: np.ndarray, skeleton: Any, frame_rate: float | None, seed_length: int
-) -> float:
-    """Foot skate (cm/s) of one motion's frames after the seed window.
-
-    Args:
-        values: ``(T, 62)`` channel values in original units (ASF lengths, degrees).
-        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.asf.Skeleton`.
-        frame_rate: Hz (``None``: NaN, speeds need it).
-        seed_length: frames to leave out at the start.
-
-    Returns:
-        The mean horizontal foot speed over contact steps; NaN when there are
-        fewer than 2 frames, no contact, no frame rate or non-finite values.
-    """
-    from rgp_zoo.data.mocap.plausibility import foot_skate
-
-    v = np.asarray(values, dtype=float)[seed_length:]
-    if not frame_rate or v.shape[0] < 2 or not np.all(np.isfinite(v)):
-        return float("nan")
-    with np.errstate(all="ignore"):
-        return foot_skate(skeleton.forward_kinematics(v), skeleton, float(frame_rate))
-
-
-def _finite_or_nan(x: Any) -> float:
-    try:
-        return float(x)
-    except (TypeError, ValueError):
-        return float("nan")
-
-
-def _mean(v: list[float]) -> float:
-    arr = np.asarray(v, dtype=float)
-    return float(np.mean(arr)) if arr.size else float("nan")
-
-
-def _per_step_mean(arrs: list[np.ndarray]) -> list[float]:
-    h_max = max(len(a) for a in arrs)
-    padded = np.full((len(arrs), h_max), np.nan)
-    for j, a in enumerate(arrs):
-        padded[j, : len(a)] = a
-    mean = np.full(h_max, np.nan)
-    col_ok = ~np.all(np.isnan(padded), axis=0)
-    with np.errstate(all="ignore"):
-        mean[col_ok] = np.nanmean(padded[:, col_ok], axis=0)
-    return mean.tolist()
 
 
 def evaluate(
@@ -451,75 +256,40 @@ def evaluate(
         result.metrics["restart_elbos"] = elbos
         result.metrics["restart_chosen"] = chosen
     if calibration is not None:
-        from rgp_zoo.bench.calibration import apply_calibration, fit_calibration
-
-        cal = None
-        if not result.deterministic:
-            cal = fit_calibration(
-                architecture,
-                preset,
-                train,
-                calibration,
-                train_config=train_config,
-                seed=seed,
-                num_paths=num_paths,
-                horizon=horizon,
-                levels=levels,
-                restarts=restarts,
-            )
-        apply_calibration(result, cal, preset=preset, train=train, levels=levels)
+        _calibrate(
+            result,
+            architecture,
+            preset,
+            train,
+            calibration,
+            train_config=train_config,
+            seed=seed,
+            num_paths=num_paths,
+            horizon=horizon,
+            levels=levels,
+            restarts=restarts,
+        )
     return result
 
 
-def fit_preset(
+def _calibrate(
+    result: ProtocolResult,
     architecture: Any,
     preset: Any,
     train: SequenceBatch,
-    *,
-    train_config: Any,
-    seed: int,
-    restarts: int = 1,
-) -> tuple[Any, list[Any], list[float], int, float]:
-    """Fit ``preset`` on ``train`` (original units) as :func:`evaluate` does.
+    calibration: Any,
+    **fit: Any,
+) -> None:
+    """Fit spread factors on ``train`` and add the calibrated scores to ``result``.
 
-    The controls are delayed as the preset says, every sequence is normalised
-    under the preset's scheme with ``train``'s statistics, and ``restarts``
-    starts (:func:`restart_seeds`) are fitted; the best final training ELBO wins.
-
-    Returns:
-        ``(fitted, starts, elbos, chosen, wall_seconds)``.
+    A point forecast gets no factors (its calibrated scores NaN). ``fit``: the
+    keyword arguments of :func:`~rgp_zoo.bench.calibration.fit_calibration`
+    (``levels`` among them).
     """
-    proto = preset.protocol
-    config = preset.build_config(architecture)
-    train_d = _delayed_batch(train, proto)
-    train_n = normalise_batch(
-        train_d,
-        fit_normalisers(train_d, proto.normalisation, normalise_u=proto.normalise_u),
-    )
-    t0 = time.perf_counter()
-    starts = []
-    for start_seed in restart_seeds(seed, restarts):
-        starts.append(architecture.fit(train_n, config, train_config, seed=start_seed))
-    fit_wall = time.perf_counter() - t0
-    elbos = [_finite_or_nan(f.final_elbo_per_obs) for f in starts]
-    chosen = best_start(elbos)
-    return starts[chosen], starts, elbos, chosen, fit_wall
-
-
-def restart_seeds(seed: int, restarts: int) -> list[int]:
-    """Fit seeds of ``restarts`` starts: the task seed first, then stable hashes.
-
-    Start 0 is the single-start fit, so ``restarts = 1`` reproduces it.
-    """
-    return [seed] + [sequence_seed(seed, f"restart/{r}") for r in range(1, restarts)]
-
-
-def best_start(elbos: list[float]) -> int:
-    """Index of the highest finite training ELBO (the first start if none is)."""
-    arr = np.asarray(elbos, dtype=float)
-    if not np.isfinite(arr).any():
-        return 0
-    return int(np.nanargmax(np.where(np.isfinite(arr), arr, -np.inf)))
+    cal = None
+    if not result.deterministic:
+        cal = fit_calibration(architecture, preset, train, calibration, **fit)
+    apply_calibration(result, cal, preset=preset, train=train, levels=fit["levels"])
 
 
 def score_fitted(
@@ -570,354 +340,295 @@ def score_fitted(
         WindowError: a test sequence no longer than the seed window.
     """
     proto = preset.protocol
-    scheme, L = proto.normalisation, proto.seed_length
-    train = _delayed_batch(train, proto)  # controls as the model was trained
-    moving = moving_channels(train)
-    honest_units, model_units = _honest_units(train, test, proto)
-    thesis_units = scoring_normalisers(train, test, "thesis")
-    # the thesis re-simulation of per-sequence presets: each test sequence in its
-    # own units, controls too when the preset normalises them
-    thesis_model_units = fit_normalisers(
-        _delayed_batch(test, proto), "per_sequence", normalise_u=proto.normalise_u
+    train = delayed_batch(train, proto)  # controls as the model was trained
+    units = _TestUnits.of(train, test, proto)
+    simulate = _Simulator(architecture, fitted)
+    acc = _Scores()
+    for i, seq in enumerate(test):
+        _score_sequence(
+            acc,
+            simulate,
+            seq,
+            units.at(i),
+            proto,
+            seed=seed,
+            num_paths=num_paths,
+            horizon=horizon,
+            levels=levels,
+            skeleton=skeleton,
+            k_step=k_step,
+        )
+    trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
+    return ProtocolResult(
+        metrics=_task_metrics(acc, units.moving, fitted),
+        per_step={k: per_step_mean(v) for k, v in acc.steps.items()},
+        per_sequence=_per_sequence(acc, test),
+        elbo_trace=trace.tolist(),
+        fit_seconds=float(fitted.fit_seconds or 0.0),
+        compile_seconds=float(fitted.compile_seconds or 0.0),
+        predict_seconds=simulate.seconds,
+        samples=acc.samples,
+        deterministic=simulate.deterministic,
+        groups=_label_groups(acc, [s.label or "" for s in test]),
+        normalisers=[
+            {"honest": h, "thesis": t}
+            for h, t in zip(units.honest, units.thesis, strict=True)
+        ],
+        samples_normalised=acc.samples_n,
     )
 
-    seq_scores: dict[str, list[Any]] = {k: [] for k in _SCALARS + ("mse_thesis",)}
-    seq_scores["coverage"] = []
-    auto: dict[str, list[Any]] = {k: [] for k in _AUTONOMOUS + ("coverage",)}
-    oracle: list[bool] = []
-    steps: dict[str, list[np.ndarray]] = {"mse": [], "crps": []}
-    skate: dict[str, list[float]] = {"foot_skate": [], "foot_skate_truth": []}
-    plaus: dict[str, list[float]] = {k: [] for k in PLAUSIBILITY_SCORES}
-    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    samples_n: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    deterministic = False
-    t_pred = 0.0
-    rmse_orig: list[float] = []
-    kstep: dict[str, list[Any]] = {}
 
-    def simulate(
-        seq_in: Sequence, norm: Normaliser, kw: dict
+@dataclasses.dataclass(frozen=True)
+class _TestUnits:
+    """The units of every test sequence (see :func:`score_fitted`).
+
+    ``honest``: scoring units; ``model``: what the model reads; ``thesis``: the
+    thesis convention's scoring units; ``thesis_model``: the thesis
+    re-simulation's inputs for per-sequence presets (``None`` otherwise);
+    ``moving``: the channels that move in training ``(D,)``.
+    """
+
+    moving: np.ndarray
+    honest: list[Normaliser]
+    model: list[Normaliser]
+    thesis: list[Normaliser]
+    thesis_model: list[Normaliser] | None
+
+    @classmethod
+    def of(cls, train: SequenceBatch, test: SequenceBatch, proto: Any) -> _TestUnits:
+        """``train`` has its controls delayed already."""
+        moving = moving_channels(train)
+        honest, model = honest_and_model_units(train, test, proto)
+        thesis = scoring_normalisers(train, test, "thesis")
+        # the thesis re-simulation of per-sequence presets: each test sequence in
+        # its own units, controls too when the preset normalises them
+        thesis_model = fit_normalisers(
+            delayed_batch(test, proto), "per_sequence", normalise_u=proto.normalise_u
+        )
+        if proto.normalisation != "per_sequence":
+            thesis_model = None
+        return cls(moving, honest, model, thesis, thesis_model)
+
+    def at(self, i: int) -> tuple[Normaliser, Normaliser, Normaliser, Any, Any]:
+        """Test sequence ``i``'s ``(honest, model, thesis, thesis_model, moving)``."""
+        tm = None if self.thesis_model is None else self.thesis_model[i]
+        return self.honest[i], self.model[i], self.thesis[i], tm, self.moving
+
+
+class _Simulator:
+    """``architecture.predict`` in original units, timed; notes point forecasts."""
+
+    def __init__(self, architecture: Any, fitted: Any) -> None:
+        self.architecture, self.fitted = architecture, fitted
+        self.seconds = 0.0
+        self.deterministic = False
+
+    def __call__(
+        self, seq_in: Sequence, norm: Normaliser, kw: dict
     ) -> tuple[Any, np.ndarray]:
-        nonlocal t_pred, deterministic
+        """Simulate ``seq_in`` read in ``norm``'s units; paths in original units."""
         t1 = time.perf_counter()
-        pred = architecture.predict(fitted, norm.transform(seq_in), **kw)
-        t_pred += time.perf_counter() - t1
-        deterministic = deterministic or bool(pred.deterministic)
+        pred = self.architecture.predict(self.fitted, norm.transform(seq_in), **kw)
+        self.seconds += time.perf_counter() - t1
+        self.deterministic = self.deterministic or bool(pred.deterministic)
         return pred, norm.inverse_y(np.asarray(pred.samples, dtype=np.float64))
 
-    for i, seq in enumerate(test):
-        H = _horizon(seq, L, horizon, "test")
-        kw = dict(
-            seed_length=L,
-            horizon=H,
-            num_paths=num_paths,
-            seed=sequence_seed(seed, seq.name),
-        )
-        derived = is_derived_control(seq)
-        delay = resolved_input_delay(proto, seq)
-        seq_h = _training_stat_control(seq, honest_units[i]) if derived else seq
-        pred, paths = simulate(delay_inputs(seq_h, delay), model_units[i], kw)
-        truth = np.asarray(seq.y[: L + H], dtype=np.float64)
-        det = bool(pred.deterministic)
-        sc = score_paths(
-            paths,
-            truth,
-            L,
-            honest_units[i],
-            moving=moving,
-            levels=levels,
-            deterministic=det,
-        )
-        if scheme == "per_sequence":  # the thesis re-simulated in its own units
-            _, paths_t = simulate(delay_inputs(seq, delay), thesis_model_units[i], kw)
-        else:
-            paths_t = paths
-        sc_t = score_paths(
-            paths_t,
-            truth,
-            L,
-            thesis_units[i],
-            moving=moving,
-            levels=levels,
-            deterministic=det,
-        )
-        for k in _SCALARS:
-            seq_scores[k].append(_finite_or_nan(getattr(sc, k)))
-        seq_scores["mse_thesis"].append(_finite_or_nan(sc_t.mse_thesis))
-        seq_scores["coverage"].append(sc.coverage)
-        steps["mse"].append(sc.mse_per_step)
-        steps["crps"].append(sc.crps_per_step)
 
-        if derived:
-            u_auto = autonomous_control(np.asarray(seq_h.u), L)
-            seq_a = delay_inputs(seq_h.with_arrays(seq_h.y, u_auto), delay)
-            _, paths_a = simulate(seq_a, model_units[i], kw)
-            reads = not np.array_equal(paths_a, paths)
-            sc_a = (
-                score_paths(
-                    paths_a,
-                    truth,
-                    L,
-                    honest_units[i],
-                    moving=moving,
-                    levels=levels,
-                    deterministic=det,
-                )
-                if reads
-                else sc
-            )
-        else:
-            reads, sc_a = False, sc
-        oracle.append(reads)
-        for k in _AUTONOMOUS:
-            auto[k].append(_finite_or_nan(getattr(sc_a, k)))
-        auto["coverage"].append(sc_a.coverage)
+@dataclasses.dataclass
+class _Scores:
+    """Per test sequence, every score of :func:`score_fitted`, in test order."""
 
-        rmse_orig.append(float(np.sqrt(np.mean((paths.mean(0) - truth)[L:] ** 2))))
-        if k_step:
-            seq_k = delay_inputs(seq_h, delay)
-            for k, v in _k_step_scores(
-                seq_k,
-                model_units[i],
-                honest_units[i],
-                k_step,
-                L,
-                kw,
-                simulate,
-                moving=moving,
-                levels=levels,
-                deterministic=det,
-            ).items():
-                kstep.setdefault(k, []).append(v)
-        samples[seq.name] = (paths, truth)
-        samples_n[seq.name] = (
-            honest_units[i].transform_y(paths),
-            honest_units[i].transform_y(truth),
+    seq: dict[str, list[Any]] = dataclasses.field(
+        default_factory=lambda: {
+            **{k: [] for k in _SCALARS + ("mse_thesis",)},
+            "coverage": [],
+        }
+    )
+    auto: dict[str, list[Any]] = dataclasses.field(
+        default_factory=lambda: {k: [] for k in _AUTONOMOUS + ("coverage",)}
+    )
+    oracle: list[bool] = dataclasses.field(default_factory=list)
+    steps: dict[str, list[np.ndarray]] = dataclasses.field(
+        default_factory=lambda: {"mse": [], "crps": []}
+    )
+    skate: dict[str, list[float]] = dataclasses.field(
+        default_factory=lambda: {"foot_skate": [], "foot_skate_truth": []}
+    )
+    plaus: dict[str, list[float]] = dataclasses.field(
+        default_factory=lambda: {k: [] for k in PLAUSIBILITY_SCORES}
+    )
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
+    samples_n: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(
+        default_factory=dict
+    )
+    rmse_orig: list[float] = dataclasses.field(default_factory=list)
+    kstep: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
+
+
+def _score_sequence(
+    acc: _Scores,
+    simulate: _Simulator,
+    seq: Sequence,
+    units: tuple[Normaliser, Normaliser, Normaliser, Any, Any],
+    proto: Any,
+    *,
+    seed: int,
+    num_paths: int,
+    horizon: int | None,
+    levels: tuple[float, ...],
+    skeleton: Any,
+    k_step: int | None,
+) -> None:
+    """Simulate and score one test sequence into ``acc`` (see :func:`score_fitted`)."""
+    honest, model, thesis, thesis_model, moving = units
+    L = proto.seed_length
+    H = forecast_horizon(seq, L, horizon, "test")
+    kw = dict(
+        seed_length=L,
+        horizon=H,
+        num_paths=num_paths,
+        seed=sequence_seed(seed, seq.name),
+    )
+    derived = is_derived_control(seq)
+    delay = resolved_input_delay(proto, seq)
+    seq_h = training_stat_control(seq, honest) if derived else seq
+    pred, paths = simulate(delay_inputs(seq_h, delay), model, kw)
+    truth = np.asarray(seq.y[: L + H], dtype=np.float64)
+    det = bool(pred.deterministic)
+    score = dict(moving=moving, levels=levels, deterministic=det)
+    sc = score_paths(paths, truth, L, honest, **score)
+    if thesis_model is not None:  # the thesis re-simulated in its own units
+        _, paths_t = simulate(delay_inputs(seq, delay), thesis_model, kw)
+    else:
+        paths_t = paths
+    sc_t = score_paths(paths_t, truth, L, thesis, **score)
+    for k in _SCALARS:
+        acc.seq[k].append(finite_or_nan(getattr(sc, k)))
+    acc.seq["mse_thesis"].append(finite_or_nan(sc_t.mse_thesis))
+    acc.seq["coverage"].append(sc.coverage)
+    acc.steps["mse"].append(sc.mse_per_step)
+    acc.steps["crps"].append(sc.crps_per_step)
+
+    if derived:
+        u_auto = autonomous_control(np.asarray(seq_h.u), L)
+        seq_a = delay_inputs(seq_h.with_arrays(seq_h.y, u_auto), delay)
+        _, paths_a = simulate(seq_a, model, kw)
+        reads = not np.array_equal(paths_a, paths)
+        sc_a = score_paths(paths_a, truth, L, honest, **score) if reads else sc
+    else:
+        reads, sc_a = False, sc
+    acc.oracle.append(reads)
+    for k in _AUTONOMOUS:
+        acc.auto[k].append(finite_or_nan(getattr(sc_a, k)))
+    acc.auto["coverage"].append(sc_a.coverage)
+
+    acc.rmse_orig.append(float(np.sqrt(np.mean((paths.mean(0) - truth)[L:] ** 2))))
+    if k_step:
+        seq_k = delay_inputs(seq_h, delay)
+        for k, v in k_step_scores(
+            seq_k, model, honest, k_step, L, kw, simulate, **score
+        ).items():
+            acc.kstep.setdefault(k, []).append(v)
+    acc.samples[seq.name] = (paths, truth)
+    acc.samples_n[seq.name] = (honest.transform_y(paths), honest.transform_y(truth))
+    _score_motion(acc, paths, truth, seq, L, skeleton, moving)
+
+
+def _score_motion(
+    acc: _Scores,
+    paths: np.ndarray,
+    truth: np.ndarray,
+    seq: Sequence,
+    L: int,
+    skeleton: Any,
+    moving: np.ndarray,
+) -> None:
+    """Foot skate and plausibility of one forecast (NaN without a skeleton)."""
+    if skeleton is not None:
+        with np.errstate(all="ignore"):
+            mean_path = paths.mean(axis=0)
+        rate = seq.frame_rate
+        acc.skate["foot_skate"].append(
+            forecast_foot_skate(mean_path, skeleton, rate, L)
         )
-        if skeleton is not None:
-            with np.errstate(all="ignore"):
-                mean_path = paths.mean(axis=0)
-            rate = seq.frame_rate
-            skate["foot_skate"].append(
-                forecast_foot_skate(mean_path, skeleton, rate, L)
-            )
-            skate["foot_skate_truth"].append(
-                forecast_foot_skate(truth, skeleton, rate, L)
-            )
-            pl = score_plausibility(
-                paths, truth, L, skeleton, rate, seq.y_names, moving=moving
-            )
-        else:
-            skate["foot_skate"].append(float("nan"))
-            skate["foot_skate_truth"].append(float("nan"))
-            pl = dict.fromkeys(PLAUSIBILITY_SCORES, float("nan"))
-        for k in PLAUSIBILITY_SCORES:
-            plaus[k].append(pl[k])
+        acc.skate["foot_skate_truth"].append(
+            forecast_foot_skate(truth, skeleton, rate, L)
+        )
+        pl = score_plausibility(
+            paths, truth, L, skeleton, rate, seq.y_names, moving=moving
+        )
+    else:
+        acc.skate["foot_skate"].append(float("nan"))
+        acc.skate["foot_skate_truth"].append(float("nan"))
+        pl = dict.fromkeys(PLAUSIBILITY_SCORES, float("nan"))
+    for k in PLAUSIBILITY_SCORES:
+        acc.plaus[k].append(pl[k])
 
+
+def _task_metrics(acc: _Scores, moving: np.ndarray, fitted: Any) -> dict[str, Any]:
+    """The task's metrics: each score's mean over the test sequences."""
     metrics: dict[str, Any] = {
-        k: _mean(v) for k, v in seq_scores.items() if k != "coverage"
+        k: mean_or_nan(v) for k, v in acc.seq.items() if k != "coverage"
     }
-    metrics.update({k: summarise(v) for k, v in skate.items()})
-    metrics.update({k: summarise(v) for k, v in plaus.items()})
+    metrics.update({k: summarise(v) for k, v in acc.skate.items()})
+    metrics.update({k: summarise(v) for k, v in acc.plaus.items()})
     # the task's flag from its mean ratios (the per-sequence flags are kept too)
     metrics["motion_frozen"] = is_frozen(
         metrics["joint_speed_ratio"], metrics["joint_speed_ratio_late"]
     )
-    metrics["coverage"] = (
-        np.asarray(seq_scores["coverage"], float).mean(axis=0).tolist()
-    )
+    metrics["coverage"] = np.asarray(acc.seq["coverage"], float).mean(axis=0).tolist()
     for k in _AUTONOMOUS:
-        metrics[f"{k}_autonomous"] = _mean(auto[k])
+        metrics[f"{k}_autonomous"] = mean_or_nan(acc.auto[k])
     metrics["coverage_autonomous"] = (
-        np.asarray(auto["coverage"], float).mean(axis=0).tolist()
+        np.asarray(acc.auto["coverage"], float).mean(axis=0).tolist()
     )
-    metrics["rmse_original"] = _mean(rmse_orig)
-    for k, v in kstep.items():
+    metrics["rmse_original"] = mean_or_nan(acc.rmse_orig)
+    for k, v in acc.kstep.items():
         metrics[f"kstep_{k}"] = (
-            np.asarray(v, float).mean(axis=0).tolist() if k == "coverage" else _mean(v)
+            np.asarray(v, float).mean(axis=0).tolist()
+            if k == "coverage"
+            else mean_or_nan(v)
         )
-    metrics["oracle_control"] = float(any(oracle))
+    metrics["oracle_control"] = float(any(acc.oracle))
     metrics["channels_excluded"] = float(np.sum(~moving))
-    metrics["elbo_per_obs"] = _finite_or_nan(fitted.final_elbo_per_obs)
+    metrics["elbo_per_obs"] = finite_or_nan(fitted.final_elbo_per_obs)
+    return metrics
 
+
+def _per_sequence(acc: _Scores, test: SequenceBatch) -> dict[str, list[Any]]:
+    """Every score per test sequence, with the sequences' names and labels."""
     names = [s.name for s in test]
     labels = [s.label or "" for s in test]
     per_sequence: dict[str, list[Any]] = {"names": names, "labels": labels}
-    per_sequence.update(seq_scores)
-    per_sequence.update({f"{k}_autonomous": v for k, v in auto.items()})
-    per_sequence["oracle_control"] = oracle
-    per_sequence["rmse_original"] = rmse_orig
-    per_sequence.update({f"kstep_{k}": v for k, v in kstep.items()})
-    per_sequence.update(skate)
-    per_sequence.update(plaus)
+    per_sequence.update(acc.seq)
+    per_sequence.update({f"{k}_autonomous": v for k, v in acc.auto.items()})
+    per_sequence["oracle_control"] = acc.oracle
+    per_sequence["rmse_original"] = acc.rmse_orig
+    per_sequence.update({f"kstep_{k}": v for k, v in acc.kstep.items()})
+    per_sequence.update(acc.skate)
+    per_sequence.update(acc.plaus)
+    return per_sequence
+
+
+def _label_groups(acc: _Scores, labels: list[str]) -> dict[str, dict[str, Any]]:
+    """Per sequence label (class), the scalar scores' means and the coverage."""
     groups: dict[str, dict[str, Any]] = {}
     for lab in dict.fromkeys(labels):
         idx = [j for j, x in enumerate(labels) if x == lab]
         g = {
-            k: _mean([seq_scores[k][j] for j in idx])
+            k: mean_or_nan([acc.seq[k][j] for j in idx])
             for k in _SCALARS + ("mse_thesis",)
         }
         g["coverage"] = (
-            np.asarray([seq_scores["coverage"][j] for j in idx], float)
+            np.asarray([acc.seq["coverage"][j] for j in idx], float)
             .mean(axis=0)
             .tolist()
         )
         g["n"] = len(idx)
         groups[lab] = g
-    trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
-    return ProtocolResult(
-        metrics=metrics,
-        per_step={k: _per_step_mean(v) for k, v in steps.items()},
-        per_sequence=per_sequence,
-        elbo_trace=trace.tolist(),
-        fit_seconds=float(fitted.fit_seconds or 0.0),
-        compile_seconds=float(fitted.compile_seconds or 0.0),
-        predict_seconds=t_pred,
-        samples=samples,
-        deterministic=deterministic,
-        groups=groups,
-        normalisers=[
-            {"honest": h, "thesis": t}
-            for h, t in zip(honest_units, thesis_units, strict=True)
-        ],
-        samples_normalised=samples_n,
-    )
-
-
-def _horizon(seq: Sequence, seed_length: int, horizon: int | None, what: str) -> int:
-    """``H = min(horizon, T − L)``; raises when nothing is left to forecast."""
-    H = seq.T - seed_length if horizon is None else min(horizon, seq.T - seed_length)
-    if H < 1:
-        raise WindowError(
-            f"{what} sequence {seq.name!r} has T={seq.T} steps, not more than the "
-            f"seed window {seed_length}: nothing to forecast"
-        )
-    return H
-
-
-def _honest_units(
-    train: SequenceBatch, test: SequenceBatch, proto: Any
-) -> tuple[list[Normaliser], list[Normaliser]]:
-    """Per test sequence: the honest scoring units and the model's input units.
-
-    ``train`` has its controls delayed already (:func:`_delayed_batch`).
-    """
-    L = proto.seed_length
-    honest = scoring_normalisers(train, test, "honest")
-    model = model_normalisers(train, test, proto.normalisation, proto.normalise_u)
-    centring = getattr(proto, "test_centring", None) or "training"
-    if centring != "training":
-        spread = window_mean_spread(train, L) if centring == "offset" else None
-        model = [
-            seed_centred(n, s, L, spread) for n, s in zip(model, test, strict=True)
-        ]
-    return honest, model
-
-
-def simulate_honest(
-    architecture: Any,
-    fitted: Any,
-    preset: Any,
-    train: SequenceBatch,
-    sequences: SequenceBatch,
-    *,
-    seed: int,
-    num_paths: int,
-    horizon: int | None,
-    seed_prefix: str = "",
-) -> list[tuple[np.ndarray, np.ndarray, Normaliser, bool]]:
-    """Free-simulate ``sequences`` as :func:`score_fitted` does its honest forecasts.
-
-    Same units, controls, input delay, seed length and horizon.
-
-    Args:
-        architecture: registry entry of ``fitted``.
-        fitted: the fitted model.
-        preset: its preset (protocol).
-        train: what ``fitted`` was fitted on, original units.
-        sequences: to simulate, original units.
-        seed: task seed; sequence ``s`` draws with
-            ``sequence_seed(seed, seed_prefix + s.name)``.
-        num_paths: S.
-        horizon: cap on simulated steps.
-        seed_prefix: keeps these draws apart from the test sequences'.
-
-    Returns:
-        Per sequence ``(paths (S, L+H, D), truth (L+H, D), honest normaliser,
-        deterministic)``, paths and truth in original units.
-    """
-    proto = preset.protocol
-    L = proto.seed_length
-    train = _delayed_batch(train, proto)
-    honest, model = _honest_units(train, sequences, proto)
-    out = []
-    for i, seq in enumerate(sequences):
-        H = _horizon(seq, L, horizon, "calibration")
-        seq_h = (
-            _training_stat_control(seq, honest[i]) if is_derived_control(seq) else seq
-        )
-        seq_in = delay_inputs(seq_h, resolved_input_delay(proto, seq))
-        pred = architecture.predict(
-            fitted,
-            model[i].transform(seq_in),
-            seed_length=L,
-            horizon=H,
-            num_paths=num_paths,
-            seed=sequence_seed(seed, seed_prefix + seq.name),
-        )
-        paths = model[i].inverse_y(np.asarray(pred.samples, dtype=np.float64))
-        truth = np.asarray(seq.y[: L + H], dtype=np.float64)
-        out.append((paths, truth, honest[i], bool(pred.deterministic)))
-    return out
-
-
-def _k_step_scores(
-    seq: Sequence,
-    model_norm: Normaliser,
-    honest_norm: Normaliser,
-    k: int,
-    seed_length: int,
-    kw: dict[str, Any],
-    simulate: Any,
-    *,
-    moving: np.ndarray,
-    levels: tuple[float, ...],
-    deterministic: bool,
-) -> dict[str, Any]:
-    """Pooled ``k``-step-ahead scores of one sequence (see :func:`score_fitted`)."""
-    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-        raise ValueError(f"k_step must be an integer >= 1, got {k!r}")
-    L = seed_length
-    se, nlpd, crps, cov, se_orig, n = 0.0, 0.0, 0.0, np.zeros(len(levels)), 0.0, 0
-    for t in range(L, seq.T, k):
-        h = min(k, seq.T - t)
-        part = seq.slice(t - L, t + h)
-        seg_kw = dict(kw, horizon=h, seed=sequence_seed(kw["seed"], f"k{k}@{t}"))
-        _, paths = simulate(part, model_norm, seg_kw)
-        truth = np.asarray(part.y, dtype=np.float64)
-        sc = score_paths(
-            paths,
-            truth,
-            L,
-            honest_norm,
-            moving=moving,
-            levels=levels,
-            deterministic=deterministic,
-        )
-        se += sc.mse * h
-        nlpd += sc.nlpd * h
-        crps += sc.crps * h
-        cov += np.asarray(sc.coverage, dtype=float) * h
-        se_orig += float(np.mean((paths.mean(0) - truth)[L:] ** 2)) * h
-        n += h
-    return {
-        "mse": se / n,
-        "rmse": math.sqrt(se / n),
-        "nlpd": nlpd / n,
-        "crps": crps / n,
-        "coverage": (cov / n).tolist(),
-        "rmse_original": math.sqrt(se_orig / n),
-    }
+    return groups
 
 
 def is_finite_result(result: ProtocolResult) -> bool:
