@@ -109,6 +109,25 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command")
     defaults = _Defaults
     r = sub.add_parser("run", help="run (or resume) a suite", formatter_class=defaults)
+    _add_run_selection(r)
+    _add_run_execution(r)
+    _add_run_environment(r)
+    rep = sub.add_parser(
+        "report", help="write docs tables/plots from results", formatter_class=defaults
+    )
+    _add_report_arguments(rep)
+    ls = sub.add_parser(
+        "list",
+        help="list suites (and whether their data is there), presets, datasets, "
+        "metrics",
+        formatter_class=defaults,
+    )
+    _add_list_arguments(ls)
+    return p
+
+
+def _add_run_selection(r: argparse.ArgumentParser) -> None:
+    """``run``: which suite, where to, which tasks."""
     r.add_argument("--suite", default="quick", help="suite name or path to a .toml")
     r.add_argument(
         "--out", default=None, help="results folder (default bench-results/<suite>)"
@@ -131,6 +150,10 @@ def _parser() -> argparse.ArgumentParser:
         "'narx_*' or '*/sine' (results.nc still covers the whole suite: the "
         "others are reused or missing)",
     )
+
+
+def _add_run_execution(r: argparse.ArgumentParser) -> None:
+    """``run``: how tasks are executed, limited and retried."""
     r.add_argument("--jobs", type=_positive_int, default=1, help="parallel tasks")
     r.add_argument(
         "--executor",
@@ -177,6 +200,10 @@ def _parser() -> argparse.ArgumentParser:
         help="per-task wall-clock limit (default: the suite's); a task that "
         "failed at a shorter limit is re-run",
     )
+
+
+def _add_run_environment(r: argparse.ArgumentParser) -> None:
+    """``run``: data, presets, precision, compilation, output."""
     r.add_argument("--data-dir", default=None, help="dataset folder")
     r.add_argument(
         "--presets-dir",
@@ -202,9 +229,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--registries", default=None, help=argparse.SUPPRESS)
 
-    rep = sub.add_parser(
-        "report", help="write docs tables/plots from results", formatter_class=defaults
-    )
+
+def _add_report_arguments(rep: argparse.ArgumentParser) -> None:
+    """``report``'s arguments."""
     rep.add_argument("dirs", nargs="+", type=Path, help="results folders")
     rep.add_argument(
         "--docs", default="docs/results", type=Path, help="folder of the pages"
@@ -218,12 +245,9 @@ def _parser() -> argparse.ArgumentParser:
         "--no-plots", action="store_true", help="write the pages, not the PNG plots"
     )
 
-    ls = sub.add_parser(
-        "list",
-        help="list suites (and whether their data is there), presets, datasets, "
-        "metrics",
-        formatter_class=defaults,
-    )
+
+def _add_list_arguments(ls: argparse.ArgumentParser) -> None:
+    """``list``'s arguments."""
     ls.add_argument(
         "what",
         nargs="?",
@@ -244,7 +268,6 @@ def _parser() -> argparse.ArgumentParser:
         "$RGP_ZOO_DATA, else ~/.cache/rgp_zoo)",
     )
     ls.add_argument("--registries", default=None, help=argparse.SUPPRESS)
-    return p
 
 
 def _registries(arg: str | None):  # noqa: ANN202
@@ -256,12 +279,10 @@ def _registries(arg: str | None):  # noqa: ANN202
 def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from rgp_zoo.bench.executors import make_executor
     from rgp_zoo.bench.provenance import check_clean_output, command_line
-    from rgp_zoo.bench.report import format_table_console
     from rgp_zoo.bench.runner import run_suite
     from rgp_zoo.bench.spec import check_suite, load_suite
-    from rgp_zoo.bench.store import check_output_folder, read_results
+    from rgp_zoo.bench.store import check_output_folder
 
     t0 = time.perf_counter()
     regs = _registries(args.registries)
@@ -290,19 +311,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             f"them, and their tasks are left out of {out / 'results.nc'} this time",
             file=sys.stderr,
         )
-    kind = args.executor or (
-        "dask" if args.scheduler else "local" if args.jobs <= 1 else "process"
-    )
-    executor = make_executor(
-        kind,
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-        connect_timeout=args.scheduler_timeout,
-        threads=args.worker_threads,
-    )
-    if kind == "dask" and args.scheduler:
-        client, _ = executor.connect()  # fail fast, before any output
-        client.close()
+    kind, executor = _executor(args)
     show = not args.no_progress
     summary = run_suite(
         plan,
@@ -319,6 +328,43 @@ def _cmd_run(args: argparse.Namespace) -> int:
         command=command_line(args.argv),
         allow_dirty=args.allow_dirty,
     )
+    _print_run_summary(summary, out, t0)
+    if summary.failures and not args.keep_going:
+        return 1
+    return 0
+
+
+def _executor(args: argparse.Namespace):  # noqa: ANN202
+    """``(kind, executor)`` from ``--executor``/``--jobs``/``--scheduler``.
+
+    A given Dask scheduler is connected to once here, to fail before any output.
+    """
+    from rgp_zoo.bench.executors import make_executor
+
+    kind = args.executor or (
+        "dask" if args.scheduler else "local" if args.jobs <= 1 else "process"
+    )
+    executor = make_executor(
+        kind,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        connect_timeout=args.scheduler_timeout,
+        threads=args.worker_threads,
+    )
+    if kind == "dask" and args.scheduler:
+        client, _ = executor.connect()  # fail fast, before any output
+        client.close()
+    return kind, executor
+
+
+def _print_run_summary(summary, out: Path, t0: float) -> None:  # noqa: ANN001
+    """The console table of ``out/results.nc``, the counts and what to run next.
+
+    ``t0``: ``time.perf_counter()`` when the command started.
+    """
+    from rgp_zoo.bench.report import format_table_console
+    from rgp_zoo.bench.store import read_results
+
     ds = read_results(out)
     print(format_table_console(ds))
     n_ok = sum(r["status"] == "ok" for r in summary.ran + summary.reused)
@@ -334,9 +380,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"next: python -m rgp_zoo.bench report {out} --docs DOCS_FOLDER "
         "(tables and plots as Markdown pages)"
     )
-    if fails and not args.keep_going:
-        return 1
-    return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:

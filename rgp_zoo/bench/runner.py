@@ -279,8 +279,6 @@ def run_suite(
         DirtyTreeError: ``out`` holds committed results and the tree is dirty.
         ResultsLockedError: another run holds ``out``.
     """
-    from tqdm.auto import tqdm
-
     from rgp_zoo.bench import executors as ex
     from rgp_zoo.bench.provenance import check_clean_output, command_line, git_commit
     from rgp_zoo.bench.summary import summary_context
@@ -312,15 +310,7 @@ def run_suite(
                 pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected
             ]
 
-        bar = tqdm(
-            total=len(pending),
-            desc=f"{suite.name}",
-            unit="task",
-            disable=not progress or not pending,
-            file=sys.stderr,
-            dynamic_ncols=True,
-        )
-        say = echo or (lambda s: bar.write(s, file=sys.stderr))
+        bar, say = _progress_bar(suite.name, len(pending), progress, echo)
         _announce(say, plan, store, longer, summary.reused, out)
         stop = {"flag": False}
         contexts = {d: summary_context(ds) for d, ds in plan.datasets.items()}
@@ -351,6 +341,23 @@ def run_suite(
             attrs = _results_attrs(plan, provenance, run_command, commit)
             summary.results_path = _write_suite_results(store, plan, records, attrs)
     return summary
+
+
+def _progress_bar(
+    name: str, n: int, progress: bool, echo: Callable[[str], None] | None
+) -> tuple[Any, Callable[[str], None]]:
+    """The task bar (off without tasks or ``progress``) and where lines go."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(
+        total=n,
+        desc=f"{name}",
+        unit="task",
+        disable=not progress or not n,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    return bar, echo or (lambda s: bar.write(s, file=sys.stderr))
 
 
 def _split_stored(

@@ -55,26 +55,7 @@ def plot_prediction_bands(
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    truth = np.asarray(truth, dtype=np.float64)
-    if truth.ndim != 2:
-        raise ValueError(f"truth must be (T, D), got shape {truth.shape}")
-    if samples is not None:
-        samples = np.asarray(samples, dtype=np.float64)
-        if samples.ndim != 3 or samples.shape[1:] != truth.shape:
-            raise ValueError(
-                f"samples must be (S, {truth.shape[0]}, {truth.shape[1]}), got "
-                f"{samples.shape}"
-            )
-        mean = samples.mean(axis=0) if mean is None else mean
-        std = samples.std(axis=0) if std is None else std
-    if mean is None:
-        raise ValueError("give mean (and std) or samples")
-    mean = np.asarray(mean, dtype=np.float64)
-    if mean.shape != truth.shape or (std is not None and np.shape(std) != truth.shape):
-        raise ValueError(
-            f"mean/std must match truth {truth.shape}, got {mean.shape} / "
-            f"{None if std is None else np.shape(std)}"
-        )
+    truth, mean, std, samples = _checked(truth, mean, std, samples)
     d = truth.shape[1]
     chans = list(range(min(d, 12))) if channels is None else list(channels)
     if not chans or any(not 0 <= c < d for c in chans):
@@ -111,3 +92,32 @@ def plot_prediction_bands(
     if path is not None:
         fig.savefig(Path(path))
     return fig
+
+
+def _checked(truth, mean, std, samples):  # noqa: ANN001, ANN202
+    """``(truth, mean, std, samples)`` as float64, mean/std from samples if absent.
+
+    Raises:
+        ValueError: inconsistent shapes, or neither a mean nor samples.
+    """
+    truth = np.asarray(truth, dtype=np.float64)
+    if truth.ndim != 2:
+        raise ValueError(f"truth must be (T, D), got shape {truth.shape}")
+    if samples is not None:
+        samples = np.asarray(samples, dtype=np.float64)
+        if samples.ndim != 3 or samples.shape[1:] != truth.shape:
+            raise ValueError(
+                f"samples must be (S, {truth.shape[0]}, {truth.shape[1]}), got "
+                f"{samples.shape}"
+            )
+        mean = samples.mean(axis=0) if mean is None else mean
+        std = samples.std(axis=0) if std is None else std
+    if mean is None:
+        raise ValueError("give mean (and std) or samples")
+    mean = np.asarray(mean, dtype=np.float64)
+    if mean.shape != truth.shape or (std is not None and np.shape(std) != truth.shape):
+        raise ValueError(
+            f"mean/std must match truth {truth.shape}, got {mean.shape} / "
+            f"{None if std is None else np.shape(std)}"
+        )
+    return truth, mean, std, samples
