@@ -10,7 +10,9 @@ module and the line, on
   layer, or a peer: ``infer`` and ``metrics`` never import each other),
 - an import circle between layers (implied by the first rule while
   :data:`ALLOWED` points down; checked on its own so that it stays checked),
-- an import circle between the modules of ``rgp_zoo/bench/``.
+- an import circle between the modules of one subpackage (``bench``, ``viz``,
+  ``infer``, ``gp``, ``data``, ``metrics``; the model registry's lazy lookup by
+  name is the one circle by design).
 
 The checker itself is tested on a small package written to ``tmp_path`` that
 holds one upward import and one circle.
@@ -56,11 +58,6 @@ ALLOWED: dict[str, frozenset[str]] = {
     "viz": frozenset({"core", "data", "metrics"}),
     "bench": frozenset({"core", "data", "gp", "models", "infer", "metrics", "viz"}),
 }
-
-#: the module circles inside rgp_zoo/bench/ being broken on another branch
-BENCH_CIRCLES = (
-    "executors <-> runner, report <-> thesis_tables, calibration <-> protocol"
-)
 
 
 @dataclass(frozen=True)
@@ -257,13 +254,16 @@ def test_no_circle_between_layers(package_imports):
     assert not problems, "\n".join(problems)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=f"bench-internal circles {BENCH_CIRCLES} are being broken on the "
-    "r21-harness branch; remove this mark once it is merged",
+# not models/: a fitted model and the mixed wrapper look their architecture up by
+# name in the registry (rgp_zoo.models), which imports every architecture; that
+# lookup is lazy (inside functions) and is the one circle by design
+@pytest.mark.parametrize(
+    "subpackage", ["bench", "viz", "infer", "gp", "data", "metrics"]
 )
-def test_no_circle_between_bench_modules(package_imports):
-    problems = describe_circles(module_edges(package_imports, f"{PACKAGE}.bench"))
+def test_no_circle_between_the_modules_of_a_subpackage(package_imports, subpackage):
+    problems = describe_circles(
+        module_edges(package_imports, f"{PACKAGE}.{subpackage}")
+    )
     assert not problems, "\n".join(problems)
 
 
