@@ -76,7 +76,6 @@ from collections.abc import Iterator, Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
-from types import MappingProxyType
 from typing import Any
 
 import jax
@@ -84,6 +83,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 
+from rgp_zoo.data.mocap.hierarchy import CMU_HIERARCHY
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
@@ -110,7 +110,6 @@ from rgp_zoo.models.base import (
 )
 
 __all__ = [
-    "CMU_HIERARCHY",
     "COUPLINGS",
     "Config",
     "JointStructure",
@@ -120,24 +119,9 @@ __all__ = [
 
 COUPLINGS = ("independent", "parent", "parent_and_root")
 
-#: ``child -> parent`` of the CMU ASF skeletons (the ``:hierarchy`` of ``35.asf``,
-#: identical in subjects 64 and 118), including the bones without dofs
-#: (``lhipjoint``, ``rhipjoint``) that joints are parented *through*.
-CMU_HIERARCHY: Mapping[str, str] = MappingProxyType({
-    "lhipjoint": "root", "rhipjoint": "root", "lowerback": "root",
-    "lfemur": "lhipjoint", "ltibia": "lfemur", "lfoot": "ltibia", "ltoes": "lfoot",
-    "rfemur": "rhipjoint", "rtibia": "rfemur", "rfoot": "rtibia", "rtoes": "rfoot",
-    "upperback": "lowerback", "thorax": "upperback", "lowerneck": "thorax",
-    "lclavicle": "thorax", "rclavicle": "thorax", "upperneck": "lowerneck",
-    "head": "upperneck",
-    "lhumerus": "lclavicle", "lradius": "lhumerus", "lwrist": "lradius",
-    "lhand": "lwrist", "lthumb": "lwrist", "lfingers": "lhand",
-    "rhumerus": "rclavicle", "rradius": "rhumerus", "rwrist": "rradius",
-    "rhand": "rwrist", "rthumb": "rwrist", "rfingers": "rhand",
-})
-
-#: named hierarchies: ``"cmu"`` (the table above), ``"chain"`` (each joint's
-#: parent is the joint before it in channel order) and ``"flat"`` (no parents)
+#: named hierarchies: ``"cmu"`` (:data:`~rgp_zoo.data.mocap.hierarchy.CMU_HIERARCHY`),
+#: ``"chain"`` (each joint's parent is the joint before it in channel order) and
+#: ``"flat"`` (no parents)
 HIERARCHIES = ("cmu", "chain", "flat")
 
 Hierarchy = str | tuple[tuple[str, str], ...]
@@ -205,9 +189,10 @@ class Config:
         gp: the sparse-GP settings shared by every joint's layer.
         coupling: ``"independent"`` (V1), ``"parent"`` (V2, eq. 4.3) or
             ``"parent_and_root"`` (V3, eq. 4.5); see the module docstring.
-        hierarchy: the joints' parents: ``"cmu"`` (:data:`CMU_HIERARCHY`),
-            ``"chain"``, ``"flat"``, or an explicit tuple of ``(bone, parent)``
-            pairs (a joint's parent is its nearest ancestor present in the data).
+        hierarchy: the joints' parents: ``"cmu"``
+            (:data:`~rgp_zoo.data.mocap.hierarchy.CMU_HIERARCHY`), ``"chain"``,
+            ``"flat"``, or an explicit tuple of ``(bone, parent)`` pairs (a joint's
+            parent is its nearest ancestor present in the data).
         init_noise: initial noise variance σ² per channel (> 0, model units).
         min_noise: lower bound added to σ² (≥ 0).
         stacks: the joints are evaluated as at most this many stacks of layers

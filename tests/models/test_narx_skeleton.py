@@ -11,13 +11,13 @@ from jitted import elbo_loss
 from numpyro.infer import TraceMeanField_ELBO
 
 from rgp_zoo.data import toy
+from rgp_zoo.data.mocap.hierarchy import CMU_HIERARCHY
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
 from rgp_zoo.models.base import config_from_dict, config_to_dict
 from rgp_zoo.models.narx_skeleton import (
-    CMU_HIERARCHY,
     DEFAULT_GP,
     Config,
     joint_structure,
