@@ -186,18 +186,13 @@ def _locate_bad_value(
     return MocapFormatError(src, None, "a value is not a plain finite number")
 
 
-def parse_amc(
-    text: str,
-    skeleton: Skeleton | None = None,
-    *,
-    source: str | Path = "<string>",
-    name: str | None = None,
-    frame_rate: float = CMU_FRAME_RATE,
-    drop_truncated: bool = False,
-) -> Motion:
-    """Parse AMC text (see :func:`read_amc`)."""
-    src = str(source)
-    lines = strip_bom(text).splitlines()
+def _parse_header(src: str, lines: list[str]) -> tuple[list[str], str, int]:
+    """The header's comments, its angle unit and the index of its first frame line.
+
+    Raises:
+        MocapFormatError: an unknown ``:`` keyword, an empty file, a missing
+            ``:FULLY-SPECIFIED`` or ``:DEGREES``/``:RADIANS`` line, no frames.
+    """
     n = len(lines)
     comments: list[str] = []
     fully = False
@@ -235,167 +230,242 @@ def parse_amc(
         )
     if i >= n:
         raise MocapFormatError(src, n, "no frames after the header")
+    return comments, unit, i
 
-    ndof: dict[str, int] = {}
-    if skeleton is not None:
-        ndof = {b: len(skeleton.dof(b)) for b in skeleton.depth_first_bones}
-    layout: tuple[str, ...] | None = None  # bone order of frame 1
-    tokens: list[str] = []
-    frame_tokens_start: list[int] = []  # index into tokens where each frame starts
-    frame_lines: list[int] = []  # 0-based line index of each frame number
-    reorder: dict[int, list[str]] = {}  # frame index -> its bone order, if unusual
+
+@dataclass
+class _FrameScan:
+    """One pass over the frame lines: the values as text and each frame's layout.
+
+    Attributes:
+        src: the source name for error messages.
+        lines: the file's lines.
+        skeleton: the skeleton bone lines are checked against, if any.
+        ndof: values per bone (the skeleton's, else frame 1's).
+        layout: the bone order of frame 1 (``None`` until frame 1 is closed).
+        tokens: every value token, frame after frame.
+        frame_tokens_start: index into ``tokens`` where each frame starts.
+        frame_lines: 0-based line index of each frame number.
+        reorder: frame index → its bone order, where it differs from frame 1's.
+        cur: the bones of the frame being read (``None`` before frame 1).
+        expected: the next frame number.
+    """
+
+    src: str
+    lines: list[str]
+    skeleton: Skeleton | None
+    ndof: dict[str, int] = field(default_factory=dict)
+    layout: tuple[str, ...] | None = None
+    tokens: list[str] = field(default_factory=list)
+    frame_tokens_start: list[int] = field(default_factory=list)
+    frame_lines: list[int] = field(default_factory=list)
+    reorder: dict[int, list[str]] = field(default_factory=dict)
     cur: list[str] | None = None
-    expected = 1
-    truncated_line: int | None = None
+    expected: int = 1
 
-    def close_frame(at_end: bool) -> None:
-        nonlocal layout
+    def __post_init__(self) -> None:
+        if self.skeleton is not None:
+            sk = self.skeleton
+            self.ndof = {b: len(sk.dof(b)) for b in sk.depth_first_bones}
+
+    def run(self, start: int) -> int | None:
+        """Read the frames from line ``start``; the truncated frame's line, if any."""
+        src, lines = self.src, self.lines
+        n = len(lines)
+        try:
+            last_content = max(j for j in range(n) if lines[j].strip())
+            for j in range(start, n):
+                parts = lines[j].split()
+                if not parts:
+                    continue
+                head = parts[0]
+                if head[0].isdigit() or head[0] in "+-.":
+                    self._frame_number(j, parts)
+                else:
+                    self._bone_line(j, parts, last_content)
+            if self.cur is None:
+                raise MocapFormatError(src, start + 1, "no frames after the header")
+            self._close_frame(at_end=True)
+        except _Truncated as t:
+            return t.line
+        return None
+
+    def _frame_number(self, j: int, parts: list[str]) -> None:
+        """Line ``j`` holds a frame number: close the frame before, open the next."""
+        head = parts[0]
+        if not _is_frame_number(head) or len(parts) != 1:
+            raise MocapFormatError(
+                self.src,
+                j + 1,
+                f"expected a frame number or a bone line, got "
+                f"{self.lines[j].strip()[:60]!r}",
+            )
+        num = int(head)
+        if self.cur is not None:
+            self._close_frame(at_end=False)
+        expected = self.expected
+        if num != expected:
+            if num < expected:
+                msg = f"frame {num} out of order (expected frame {expected})"
+            else:
+                msg = (
+                    f"frame(s) {expected}"
+                    + (f"-{num - 1}" if num - 1 > expected else "")
+                    + f" missing (found frame {num}, expected {expected})"
+                )
+            raise MocapFormatError(self.src, j + 1, msg)
+        self.expected += 1
+        self.frame_lines.append(j)
+        self.frame_tokens_start.append(len(self.tokens))
+        self.cur = []
+
+    def _bone_line(self, j: int, parts: list[str], last_content: int) -> None:
+        """Line ``j`` is ``bone v1 … vk``: check the bone and its value count."""
+        src, head, ndof, cur = self.src, parts[0], self.ndof, self.cur
+        if cur is None:
+            raise MocapFormatError(
+                src, j + 1, f"bone line {head!r} before the first frame number"
+            )
+        if self.skeleton is not None:
+            want = ndof.get(head)
+            if want is None:
+                raise MocapFormatError(
+                    src,
+                    j + 1,
+                    f"bone {head!r} is not in the skeleton "
+                    f"{self.skeleton.name!r} (or has no dof)",
+                )
+        elif self.layout is not None:
+            want = ndof.get(head)
+            if want is None:
+                raise MocapFormatError(src, j + 1, f"bone {head!r} is not in frame 1")
+        else:
+            want = len(parts) - 1
+            if head in ndof:
+                want = ndof[head]
+            else:
+                ndof[head] = want
+        if head in cur:
+            raise MocapFormatError(
+                src, j + 1, f"bone {head!r} appears twice in frame {self.expected - 1}"
+            )
+        if len(parts) - 1 != want:
+            if j == last_content and len(parts) - 1 < want:
+                raise _Truncated(self.frame_lines[-1])
+            raise MocapFormatError(
+                src,
+                j + 1,
+                f"bone {head!r} needs {want} value(s), got {len(parts) - 1}",
+            )
+        cur.append(head)
+        self.tokens.extend(parts[1:])
+
+    def _close_frame(self, at_end: bool) -> None:
+        """Check the frame just read against frame 1 (or make it the layout)."""
+        cur, src = self.cur, self.src
         assert cur is not None
-        k = len(frame_lines) - 1
-        if layout is None:
-            if skeleton is not None:
-                missing = [b for b in ndof if b not in cur]
+        k = len(self.frame_lines) - 1
+        line = self.frame_lines[k] + 1
+        if self.layout is None:
+            if self.skeleton is not None:
+                missing = [b for b in self.ndof if b not in cur]
                 if missing and not at_end:
                     raise MocapFormatError(
                         src,
-                        frame_lines[k] + 1,
+                        line,
                         f"frame 1 lacks bone(s) {', '.join(missing)} of the skeleton",
                     )
                 if missing:
-                    raise _Truncated(frame_lines[k])
+                    raise _Truncated(self.frame_lines[k])
             if not cur:
                 if at_end:
-                    raise _Truncated(frame_lines[k])
-                raise MocapFormatError(
-                    src, frame_lines[k] + 1, "frame 1 has no bone lines"
-                )
-            layout = tuple(cur)
+                    raise _Truncated(self.frame_lines[k])
+                raise MocapFormatError(src, line, "frame 1 has no bone lines")
+            self.layout = tuple(cur)
             return
+        layout = self.layout
         if tuple(cur) == layout:
             return
         if len(cur) < len(layout) and set(cur) <= set(layout):
             if at_end:
-                raise _Truncated(frame_lines[k])
+                raise _Truncated(self.frame_lines[k])
             missing = [b for b in layout if b not in cur]
             raise MocapFormatError(
-                src,
-                frame_lines[k] + 1,
-                f"frame {k + 1} lacks bone(s) {', '.join(missing)}",
+                src, line, f"frame {k + 1} lacks bone(s) {', '.join(missing)}"
             )
         extra = [b for b in cur if b not in layout]
         if extra:
             raise MocapFormatError(
                 src,
-                frame_lines[k] + 1,
+                line,
                 f"frame {k + 1} has bone(s) {', '.join(extra)} that frame 1 lacks",
             )
-        reorder[k] = list(cur)
+        self.reorder[k] = list(cur)
 
-    try:
-        last_content = max(j for j in range(n) if lines[j].strip())
-        for j in range(i, n):
-            parts = lines[j].split()
-            if not parts:
-                continue
-            head = parts[0]
-            if head[0].isdigit() or head[0] in "+-.":
-                if not _is_frame_number(head) or len(parts) != 1:
-                    raise MocapFormatError(
-                        src,
-                        j + 1,
-                        f"expected a frame number or a bone line, got "
-                        f"{lines[j].strip()[:60]!r}",
-                    )
-                num = int(head)
-                if cur is not None:
-                    close_frame(at_end=False)
-                if num != expected:
-                    if num < expected:
-                        msg = f"frame {num} out of order (expected frame {expected})"
-                    else:
-                        msg = (
-                            f"frame(s) {expected}"
-                            + (f"-{num - 1}" if num - 1 > expected else "")
-                            + f" missing (found frame {num}, expected {expected})"
-                        )
-                    raise MocapFormatError(src, j + 1, msg)
-                expected += 1
-                frame_lines.append(j)
-                frame_tokens_start.append(len(tokens))
-                cur = []
-                continue
-            if cur is None:
-                raise MocapFormatError(
-                    src, j + 1, f"bone line {head!r} before the first frame number"
-                )
-            if skeleton is not None:
-                want = ndof.get(head)
-                if want is None:
-                    raise MocapFormatError(
-                        src,
-                        j + 1,
-                        f"bone {head!r} is not in the skeleton "
-                        f"{skeleton.name!r} (or has no dof)",
-                    )
-            elif layout is not None:
-                want = ndof.get(head)
-                if want is None:
-                    raise MocapFormatError(
-                        src, j + 1, f"bone {head!r} is not in frame 1"
-                    )
-            else:
-                want = len(parts) - 1
-                if head in ndof:
-                    want = ndof[head]
-                else:
-                    ndof[head] = want
-            if head in cur:
-                raise MocapFormatError(
-                    src, j + 1, f"bone {head!r} appears twice in frame {expected - 1}"
-                )
-            if len(parts) - 1 != want:
-                if j == last_content and len(parts) - 1 < want:
-                    raise _Truncated(frame_lines[-1])
-                raise MocapFormatError(
-                    src,
-                    j + 1,
-                    f"bone {head!r} needs {want} value(s), got {len(parts) - 1}",
-                )
-            cur.append(head)
-            tokens.extend(parts[1:])
-        if cur is None:
-            raise MocapFormatError(src, i + 1, "no frames after the header")
-        close_frame(at_end=True)
-    except _Truncated as t:
-        truncated_line = t.line
-    if truncated_line is not None:
-        k = len(frame_lines)
+    def drop_last(self, truncated_line: int, drop_truncated: bool) -> None:
+        """Drop the truncated last frame, or raise unless ``drop_truncated``."""
         if not drop_truncated:
             raise MocapFormatError(
-                src,
+                self.src,
                 truncated_line + 1,
-                f"the last frame ({k}) is truncated; pass drop_truncated=True to "
-                "read_amc to drop it",
+                f"the last frame ({len(self.frame_lines)}) is truncated; pass "
+                "drop_truncated=True to read_amc to drop it",
             )
-        del tokens[frame_tokens_start[-1] :]
-        frame_lines.pop()
-        frame_tokens_start.pop()
-        if not frame_lines:
-            raise MocapFormatError(src, truncated_line + 1, "no complete frame")
-    assert layout is not None
-    n_frames = len(frame_lines)
-    width = sum(ndof[b] for b in layout)
+        del self.tokens[self.frame_tokens_start[-1] :]
+        self.frame_lines.pop()
+        self.frame_tokens_start.pop()
+        if not self.frame_lines:
+            raise MocapFormatError(self.src, truncated_line + 1, "no complete frame")
+
+
+def _frame_values(scan: _FrameScan, start: int) -> np.ndarray:
+    """The scanned tokens as ``(T, C)`` floats in frame 1's bone order.
+
+    Raises:
+        MocapFormatError: at the first value that is not a plain finite decimal.
+    """
+    assert scan.layout is not None
+    width = sum(scan.ndof[b] for b in scan.layout)
+    n = len(scan.lines)
     # one vectorised conversion; NumPy, like float(), takes '1_000', 'nan', 'inf'
     # and non-ASCII digits, so a character check follows (plain decimals only)
     try:
-        flat = np.array(tokens, dtype=np.float64)
+        flat = np.array(scan.tokens, dtype=np.float64)
     except ValueError:
-        raise _locate_bad_value(src, lines, i, n) from None
-    if not np.isfinite(flat).all() or not plain_decimals(tokens):
-        raise _locate_bad_value(src, lines, i, n)
-    values = flat.reshape(n_frames, width)
-    if reorder:
-        _apply_reorder(values, layout, ndof, reorder)
+        raise _locate_bad_value(scan.src, scan.lines, start, n) from None
+    if not np.isfinite(flat).all() or not plain_decimals(scan.tokens):
+        raise _locate_bad_value(scan.src, scan.lines, start, n)
+    values = flat.reshape(len(scan.frame_lines), width)
+    if scan.reorder:
+        _apply_reorder(values, scan.layout, scan.ndof, scan.reorder)
+    return values
+
+
+def parse_amc(
+    text: str,
+    skeleton: Skeleton | None = None,
+    *,
+    source: str | Path = "<string>",
+    name: str | None = None,
+    frame_rate: float = CMU_FRAME_RATE,
+    drop_truncated: bool = False,
+) -> Motion:
+    """Parse AMC text (see :func:`read_amc`).
+
+    Four steps: the header (:func:`_parse_header`), one pass over the frame lines
+    (:class:`_FrameScan`), dropping a truncated last frame, and one vectorised
+    float conversion (:func:`_frame_values`).
+    """
+    src = str(source)
+    lines = strip_bom(text).splitlines()
+    comments, unit, start = _parse_header(src, lines)
+    scan = _FrameScan(src, lines, skeleton)
+    truncated_line = scan.run(start)
+    if truncated_line is not None:
+        scan.drop_last(truncated_line, drop_truncated)
+    values = _frame_values(scan, start)
+    layout, ndof = scan.layout, scan.ndof
+    assert layout is not None
     if skeleton is not None:
         bones = tuple((b, skeleton.dof(b)) for b in layout)
     else:
