@@ -34,14 +34,16 @@ class UnknownArchitectureError(KeyError):
 
 
 def _build_registry() -> dict[str, Architecture]:
-    from rgp_zoo.models.baselines import GRUBaseline, LinearAR, ZeroVelocity
     from rgp_zoo.models.gp_narx import GPNARX
     from rgp_zoo.models.gp_ssm import GPSSM
+    from rgp_zoo.models.gru import GRUBaseline
     from rgp_zoo.models.latent_rgp import LatentRGP
+    from rgp_zoo.models.linear_ar import LinearAR
     from rgp_zoo.models.mean_forecast import MeanForecast
     from rgp_zoo.models.mixed import MixedMotion
     from rgp_zoo.models.narx_skeleton import SkeletonNARX
     from rgp_zoo.models.ridge_ar import RidgeAR
+    from rgp_zoo.models.zero_velocity import ZeroVelocity
 
     entries: list[Architecture] = [
         GPNARX(),

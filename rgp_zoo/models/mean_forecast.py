@@ -30,8 +30,8 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window
+from rgp_zoo.models._baseline_checks import _check_output_dim, _n_obs, _with_seed
 from rgp_zoo.models.base import Architecture, ConfigError, FittedModel
-from rgp_zoo.models.baselines import _check_output_dim, _n_obs, _with_seed
 
 __all__ = ["MeanForecast", "MeanForecastConfig"]
 

@@ -2,7 +2,7 @@ r"""Ridge AR/ARX with its lags and penalty chosen by free-simulation cross-valid
 
 The strongest simple baseline a competent user would run before any GP (STYLE §5):
 a linear autoregression on the GP-NARX lagged inputs (:mod:`rgp_zoo.data.windows`,
-the same regressors as :class:`~rgp_zoo.models.baselines.LinearAR`),
+the same regressors as :class:`~rgp_zoo.models.linear_ar.LinearAR`),
 
 .. math::
 
@@ -93,20 +93,19 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_windows
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.prediction import Prediction
+from rgp_zoo.models._baseline_checks import (
+    _check_int,
+    _check_positive,
+    _n_obs,
+    _with_seed,
+)
 from rgp_zoo.models.base import (
     Architecture,
     ConfigError,
     FittedModel,
     IncompatibleDataError,
 )
-from rgp_zoo.models.baselines import (
-    _check_int,
-    _check_positive,
-    _linear_rollout,
-    _n_obs,
-    _with_seed,
-    linear_rollout_inputs,
-)
+from rgp_zoo.models.linear_ar import _linear_rollout, linear_rollout_inputs
 
 __all__ = ["MIN_LOO_SEQUENCES", "RidgeAR", "RidgeARConfig", "ridge_path"]
 

@@ -14,16 +14,9 @@ from rgp_zoo.data.windows import narx_dataset, narx_windows
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.metrics import score_prediction
 from rgp_zoo.models.base import ConfigError, IncompatibleDataError
-from rgp_zoo.models.baselines import (
-    GRUBaseline,
-    GRUConfig,
-    LinearAR,
-    LinearARConfig,
-    ZeroVelocity,
-    ZeroVelocityConfig,
-    flatten_params,
-    unflatten_params,
-)
+from rgp_zoo.models.gru import GRUBaseline, GRUConfig, flatten_params, unflatten_params
+from rgp_zoo.models.linear_ar import LinearAR, LinearARConfig
+from rgp_zoo.models.zero_velocity import ZeroVelocity, ZeroVelocityConfig
 
 TRAIN = TrainConfig()
 
