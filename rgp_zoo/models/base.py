@@ -387,8 +387,11 @@ class Architecture:
     name: ClassVar[str]
     description: ClassVar[str]
     Config: ClassVar[type]
-    #: whether the architecture needs a control input ``u``
+    #: whether the architecture needs a control input ``u`` whatever its config
+    #: (see :meth:`uses_control` for a config that reads one)
     needs_control: ClassVar[bool] = False
+    #: whether the architecture needs labelled sequences (``Sequence.label``)
+    needs_label: ClassVar[bool] = False
     #: whether predictions carry a spread (False for point forecasters)
     probabilistic: ClassVar[bool] = True
 
@@ -418,6 +421,33 @@ class Architecture:
         """A configuration small enough for smoke tests on ``data`` (seconds)."""
         return self.Config()
 
+    def uses_control(self, config: Any) -> bool:
+        """Whether a model of ``config`` reads the control input ``u``.
+
+        :attr:`needs_control`, or, by the configs' convention, a control lag
+        ``lag_u > 0`` or ``use_control=True``; ``lag_u=None`` (resolved from the
+        data at fit) reads controls only where the data have them. An architecture
+        whose config says so otherwise overrides this. For such a config
+        :meth:`check_data` refuses data without controls (the registry's contract
+        test holds every architecture to that).
+        """
+        if self.needs_control or getattr(config, "use_control", False) is True:
+            return True
+        lag_u = getattr(config, "lag_u", None)
+        return isinstance(lag_u, int) and not isinstance(lag_u, bool) and lag_u > 0
+
+    def svi_problem(
+        self, data: SequenceBatch, config: Any
+    ) -> tuple[SVIArchitecture, SequenceBatch, Any] | None:
+        """What a fit to ``data`` trains by SVI: ``(architecture, data, config)``.
+
+        The architecture whose NumPyro ``model`` and ``guide`` are fitted, on the
+        data and with the config it receives (a wrapper's base, on the data the
+        wrapper prepares); ``None`` for an architecture with no NumPyro model
+        (closed-form and point forecasters, the GRU).
+        """
+        return None
+
     def check_data(self, data: SequenceBatch, config: Any) -> None:
         """Raise :class:`IncompatibleDataError` if ``data`` cannot be used."""
         if self.needs_control and not data.has_control:
@@ -425,6 +455,13 @@ class Architecture:
                 f"architecture {self.name!r} needs a control input, but the sequences "
                 f"{list(data.names)[:3]} have none"
             )
+        if self.needs_label:
+            unlabelled = [s.name for s in data if s.label is None]
+            if unlabelled:
+                raise IncompatibleDataError(
+                    f"architecture {self.name!r} needs labelled sequences, but "
+                    f"{unlabelled[:3]} have no label"
+                )
 
     def fit(
         self,
@@ -471,6 +508,12 @@ class SVIArchitecture(Architecture):
     ``(batch: dict[str, Array], *, config, n_total: int)``), ``training_data``
     and ``init_params``; ``fit`` is provided by :func:`rgp_zoo.infer.fit.fit_svi`.
     """
+
+    def svi_problem(
+        self, data: SequenceBatch, config: Any
+    ) -> tuple[SVIArchitecture, SequenceBatch, Any]:
+        """This architecture, on ``data`` as given, with ``config``."""
+        return self, data, config
 
     def training_data(self, train: SequenceBatch, config: Any) -> dict[str, np.ndarray]:
         """Arrays the model consumes; axis :meth:`batch_axis` = the minibatched unit."""

@@ -68,8 +68,12 @@ import numpyro
 from numpyro import handlers
 from numpyro.distributions import Normal
 
-from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
+from rgp_zoo.data.subsequences import (
+    overlap_weight,
+    subsequences,
+    weighted_observations,
+)
 from rgp_zoo.gp.layer import (
     GPLayerPosterior,
     SparseGPConfig,
@@ -181,9 +185,7 @@ class Config:
     @property
     def overlap_weight(self) -> float:
         """``stride / T_sub``, the weight of each subsequence's terms (1: tiling)."""
-        if self.subsequence_length is None or self.subsequence_stride is None:
-            return 1.0
-        return int(self.subsequence_stride) / int(self.subsequence_length)
+        return overlap_weight(self.subsequence_length, self.subsequence_stride)
 
     @property
     def window(self) -> int:
@@ -323,34 +325,19 @@ class GPSSM(SVIArchitecture):
         """
         self.check_data(train, config)
         W = config.window
-        for seq in train:
-            if seq.T < max(W, 2):
-                raise WindowError(
-                    f"sequence {seq.name!r} has T={seq.T} steps, shorter than the "
-                    f"gp_ssm encoder window W={W} (needs at least {max(W, 2)} steps)"
-                )
-        T_sub = int(config.subsequence_length or max(s.T for s in train))
-        stride = int(config.subsequence_stride or T_sub)
-        d_u = train.D_u if config.use_control else 0
-        ys, us, masks = [], [], []
-        for seq in train:
-            u_all = seq.u if d_u else np.zeros((seq.T, 0), seq.y.dtype)
-            for a in range(0, seq.T, stride):
-                n = min(T_sub, seq.T - a)
-                y = np.zeros((T_sub, seq.D_y), seq.y.dtype)
-                u = np.zeros((T_sub, d_u), seq.y.dtype)
-                y[:n], u[:n] = seq.y[a : a + n], u_all[a : a + n]
-                m = np.zeros(T_sub, seq.y.dtype)
-                m[:n] = 1.0
-                ys.append(y)
-                us.append(u)
-                masks.append(m)
-        return {"y": np.stack(ys), "u": np.stack(us), "mask": np.stack(masks)}
+        return subsequences(
+            train,
+            length=config.subsequence_length,
+            stride=config.subsequence_stride,
+            use_control=config.use_control,
+            min_steps=max(W, 2),
+            too_short=f"shorter than the gp_ssm encoder window W={W} (needs at "
+            f"least {max(W, 2)} steps)",
+        )
 
     def n_obs(self, data: dict[str, np.ndarray], config: Config) -> int:
         """Real steps × D_y, overlap-weighted (≈ the observations)."""
-        steps = float(data["mask"].sum()) * config.overlap_weight
-        return max(int(round(steps)), 1) * int(data["y"].shape[-1])
+        return weighted_observations(data, config.overlap_weight)
 
     def init_params(
         self, data: dict[str, np.ndarray], config: Config, seed: int

@@ -114,8 +114,12 @@ import numpyro
 from numpyro import handlers
 from numpyro.distributions import Delta, ImproperUniform, Normal, constraints
 
-from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
+from rgp_zoo.data.subsequences import (
+    overlap_weight,
+    subsequences,
+    weighted_observations,
+)
 from rgp_zoo.gp.kernels import InputBlocks
 from rgp_zoo.gp.layer import (
     SparseGPConfig,
@@ -271,9 +275,7 @@ class Config:
     @property
     def overlap_weight(self) -> float:
         """``stride / T_sub``, the weight of each subsequence's terms (1: tiling)."""
-        if self.subsequence_length is None or self.subsequence_stride is None:
-            return 1.0
-        return int(self.subsequence_stride) / int(self.subsequence_length)
+        return overlap_weight(self.subsequence_length, self.subsequence_stride)
 
     @property
     def context(self) -> int:
@@ -445,37 +447,22 @@ class LatentRGP(SVIArchitecture):
         """
         self.check_data(train, config)
         C = config.context
-        for seq in train:
-            if seq.T <= C:
-                raise WindowError(
-                    f"sequence {seq.name!r} has T={seq.T} steps, too short for the "
-                    f"latent RGP's context of C={C} frames (lag_y={config.y_lags}, "
-                    f"lag_u={config.lag_u}, encoder window={config.init_window}); it "
-                    f"needs at least {C + 1} steps to form one training window"
-                )
-        T_sub = int(config.subsequence_length or max(s.T - C for s in train))
-        stride = int(config.subsequence_stride or T_sub)
-        d_u = train.D_u if config.lag_u > 0 else 0
-        ys, us, masks = [], [], []
-        for seq in train:
-            u_all = seq.u if d_u else np.zeros((seq.T, 0), seq.y.dtype)
-            for a in range(C, seq.T, stride):
-                n = min(T_sub, seq.T - a)
-                y = np.zeros((C + T_sub, seq.D_y), seq.y.dtype)
-                u = np.zeros((C + T_sub, d_u), seq.y.dtype)
-                y[: C + n] = seq.y[a - C : a + n]
-                u[: C + n] = u_all[a - C : a + n]
-                m = np.zeros(T_sub, seq.y.dtype)
-                m[:n] = 1.0
-                ys.append(y)
-                us.append(u)
-                masks.append(m)
-        return {"y": np.stack(ys), "u": np.stack(us), "mask": np.stack(masks)}
+        return subsequences(
+            train,
+            length=config.subsequence_length,
+            stride=config.subsequence_stride,
+            context=C,
+            use_control=config.lag_u > 0,
+            min_steps=C + 1,
+            too_short=f"too short for the latent RGP's context of C={C} frames "
+            f"(lag_y={config.y_lags}, lag_u={config.lag_u}, encoder window="
+            f"{config.init_window}); it needs at least {C + 1} steps to form one "
+            "training window",
+        )
 
     def n_obs(self, data: dict[str, np.ndarray], config: Config) -> int:
         """Real (unpadded) steps × D_y, overlap-weighted (≈ the observations)."""
-        steps = float(data["mask"].sum()) * config.overlap_weight
-        return max(int(round(steps)), 1) * int(data["y"].shape[-1])
+        return weighted_observations(data, config.overlap_weight)
 
     def init_params(
         self, data: dict[str, np.ndarray], config: Config, seed: int

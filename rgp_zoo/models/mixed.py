@@ -40,6 +40,7 @@ from rgp_zoo.models.base import (
     ConfigError,
     FittedModel,
     IncompatibleDataError,
+    SVIArchitecture,
     config_from_dict,
     config_to_dict,
 )
@@ -147,6 +148,10 @@ class MixedMotion(Architecture):
     name = "mixed"
     description = "mixed multi-motion model: shared dynamics, class as a control"
     Config = Config
+    #: the class control is made from each sequence's label; the sequences' own
+    #: controls are passed on when present but not required (``uses_control`` is
+    #: False: the config has no ``lag_u`` of its own)
+    needs_label = True
 
     def tiny_config(self, data: SequenceBatch) -> Config:
         """A two-class gp_narx base with two lags."""
@@ -169,6 +174,16 @@ class MixedMotion(Architecture):
                 f"classes {sorted(missing)} do not occur in the training data "
                 f"(labels found: {sorted({str(s.label) for s in data})})"
             )
+
+    def svi_problem(
+        self, data: SequenceBatch, config: Config
+    ) -> tuple[SVIArchitecture, SequenceBatch, Any] | None:
+        """The base's problem on ``data`` with the class channels appended."""
+        from rgp_zoo.models import get_architecture
+
+        base = get_architecture(config.base)
+        augmented = self._augment(data, config)
+        return base.svi_problem(augmented, config.build_base_config(base))
 
     def _base_fitted(self, fitted: FittedModel) -> FittedModel:
         cfg: Config = fitted.config

@@ -44,6 +44,7 @@ def test_the_page_architecture_passes_the_contract_tests(registered):
     contract = _contract_module()
     contract.test_model_and_guide_traces(registered)
     contract.test_fit_predict_shapes_and_determinism(registered)
+    contract.test_needs_control_is_enforced(registered)
     assert registered in list_architectures()
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from numpyro import handlers
 
-from rgp_zoo.data import SequenceBatch, toy
+from rgp_zoo.data import Sequence, SequenceBatch, toy
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import minibatch, n_units
 from rgp_zoo.models import (
@@ -37,11 +37,13 @@ def _data(arch):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_model_and_guide_traces(name):
-    arch = get_architecture(name)
-    if not isinstance(arch, SVIArchitecture):
-        pytest.skip(f"{name} is not trained by SVI")
-    train, _ = _data(arch)
-    cfg = arch.tiny_config(train)
+    outer = get_architecture(name)
+    train, _ = _data(outer)
+    problem = outer.svi_problem(train, outer.tiny_config(train))
+    if problem is None:
+        pytest.skip(f"{name} has no NumPyro model (closed form or not trained by SVI)")
+    arch, train, cfg = problem  # a wrapper (mixed): its base on the data it prepares
+    assert isinstance(arch, SVIArchitecture)
     full = arch.training_data(train, cfg)  # ≤ 16 units along each entry's batch axis
     axes = {k: arch.batch_axis(k) for k in full}
     data = minibatch(full, np.arange(min(16, n_units(full, axes))), axes)
@@ -85,12 +87,38 @@ def test_fit_predict_shapes_and_determinism(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_needs_control_is_enforced(name):
+    """A config that reads controls (``uses_control``: ``needs_control``, a control
+    lag, ``use_control``) is refused on data without them, one that does not is
+    accepted there; an architecture that needs labels refuses unlabelled data."""
     arch = get_architecture(name)
-    if not arch.needs_control:
-        pytest.skip(f"{name} runs without controls")
-    train, _ = toy.sine(0)
-    with pytest.raises(IncompatibleDataError):
-        arch.check_data(train, arch.tiny_config(train))
+    train, _ = _data(arch)
+    cfg = arch.tiny_config(train)
+    arch.check_data(train, cfg)
+    bare = SequenceBatch(
+        Sequence(s.y, name=s.name, y_names=s.y_names, label=s.label) for s in train
+    )
+    if arch.uses_control(cfg):
+        with pytest.raises(IncompatibleDataError, match="control"):
+            arch.check_data(bare, cfg)
+    else:
+        arch.check_data(bare, cfg)
+    unlabelled = SequenceBatch(replace(s, label=None) for s in train)
+    if arch.needs_label:
+        with pytest.raises(IncompatibleDataError, match="label"):
+            arch.check_data(unlabelled, cfg)
+    else:
+        arch.check_data(unlabelled, cfg)
+
+
+def test_uses_control_reads_the_config_convention():
+    arch = get_architecture("gp_narx")
+    train, _ = _data(arch)
+    assert arch.uses_control(arch.tiny_config(train))
+    assert not arch.uses_control(arch.tiny_config(toy.sine(0)[0]))
+    assert not get_architecture("linear_ar").uses_control(
+        get_architecture("linear_ar").default_config(lag_u=None))
+    assert get_architecture("linear_ar").uses_control(
+        get_architecture("linear_ar").default_config(lag_u=1))
 
 
 def test_unknown_architecture_lists_valid_names():
