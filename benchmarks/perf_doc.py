@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SUITE_PROFILE = ROOT / "benchmarks" / "results" / "suite_profile.json"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from perf_latent import NARX_LABEL  # noqa: E402
 from perf_svi import (  # noqa: E402
     PROFILE_ROUNDS,
     PROFILE_STEPS,
@@ -25,8 +26,6 @@ from perf_svi import (  # noqa: E402
     floor_flops,
     step_table,
 )
-
-from perf_latent import NARX_LABEL  # noqa: E402
 
 from rgp_zoo._fast.packing import PACK_MAX_SIZE  # noqa: E402
 

@@ -129,8 +129,8 @@ def _prepared(arch, data, cfg):  # noqa: ANN001, ANN202
     """The step of ``arch`` on ``data``, compiled: (setup, run, first-step seconds,
     prepare seconds, AOT stats of the lowered step, initial constrained params)."""
     import jax.numpy as jnp
-
     from perf_latent import lowered_step, timed_compile
+
     from rgp_zoo.infer.config import Stage, TrainConfig
     from rgp_zoo.infer.fit import clear_step_cache, prepare_svi
 

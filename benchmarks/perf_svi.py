@@ -985,6 +985,7 @@ def work_compile_profiles(task: dict) -> dict:
         prepared,
         timed_compile,
     )
+
     from rgp_zoo.infer.config import TrainConfig
     from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models import get_architecture
@@ -1078,8 +1079,9 @@ CACHE_ROWS = ("gp_narx (B = 500 windows)", "latent_rgp 4.2a (gru)", "gp_ssm D_x=
 
 def _cache_worker(task: dict) -> dict:
     """Fit the rows once with the persistent compile cache at ``task['dir']``."""
-    import rgp_zoo
     from perf_latent import D_U, D_Y, _data, _time_fit, configurations  # noqa: PLC0415
+
+    import rgp_zoo
     from rgp_zoo.models import get_architecture
 
     _set_precision("f64")

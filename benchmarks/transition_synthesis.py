@@ -50,7 +50,12 @@ from rgp_zoo.data.registry import load_dataset
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import get_architecture
-from rgp_zoo.models.mixed import Config, controllability, stride_frequency, synthesise_transition
+from rgp_zoo.models.mixed import (
+    Config,
+    controllability,
+    stride_frequency,
+    synthesise_transition,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """Sequence containers, lagged windows, normalisation, toy systems and loaders."""
 
-from rgp_zoo.data.errors import DataValidationError, DatasetNotFoundError, WindowError
+from rgp_zoo.data.errors import DatasetNotFoundError, DataValidationError, WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 
 __all__ = [

@@ -404,7 +404,10 @@ def test_softplus_tril_transform_is_numpyros_without_scatter():
     NumPyro's ``SoftplusLowerCholeskyTransform`` on the same unconstrained layout,
     and no scatter in the compiled gradient (XLA's CPU backend without fusion
     emitters runs each scatter as a loop over its elements)."""
-    from numpyro.distributions.transforms import SoftplusLowerCholeskyTransform, biject_to
+    from numpyro.distributions.transforms import (
+        SoftplusLowerCholeskyTransform,
+        biject_to,
+    )
 
     from rgp_zoo.gp.inducing import SoftplusTrilTransform, softplus_tril
 

@@ -17,10 +17,10 @@ import optax
 import pytest
 from numpyro.infer import TraceMeanField_ELBO
 
+from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
 from rgp_zoo.infer.fit import batch_schedule, prepare_svi, svi_loss
-from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 

@@ -9,18 +9,17 @@ import pytest
 from numpyro import handlers
 from numpyro.distributions import Normal
 
-from rgp_zoo.models import ConfigError
-from rgp_zoo.models import recognition
+from rgp_zoo.models import ConfigError, recognition
 from rgp_zoo.models.recognition import (
     EncoderConfig,
-    backward_gru,
     RecognitionConfig,
+    StepNetwork,
+    backward_gru,
     forward_windows,
     gaussian_head,
     module_params,
     nest_module_params,
     observation_features,
-    StepNetwork,
     sample_recurrent,
     step_network,
     window_encoder,
