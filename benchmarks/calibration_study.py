@@ -74,8 +74,8 @@ def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray
     if sampler == "path u":
         alpha = post.sample_alpha(k_alpha, num_paths)
     elif sampler == "mean u":
-        a_mean = _alpha_mean(post)
-        alpha = jnp.broadcast_to(a_mean, (num_paths,) + a_mean.shape[1:])
+        a_mean = post.alpha(post.q.loc)  # (P, M), α of q's mean
+        alpha = jnp.broadcast_to(a_mean, (num_paths,) + a_mean.shape)
     elif sampler != "step u":
         raise ValueError(f"unknown sampler {sampler!r}; valid: {list(SAMPLERS)}")
 
@@ -89,16 +89,6 @@ def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray
         return mean + jnp.sqrt(var + noise) * jax.random.normal(k, mean.shape, mean.dtype)
 
     return np.asarray(jax.jit(lambda key: narx_rollout(step, seed_y, u_win, key, num_paths))(k_roll))
-
-
-def _alpha_mean(post) -> jax.Array:  # noqa: ANN001
-    """``α = K_zz⁻¹ E[u]`` ``(1, P, M)`` (whitened: ``L_z⁻ᵀ m``)."""
-    m = post.q.loc  # (P, M)
-    if post.whiten:
-        LzT = jnp.broadcast_to(jnp.swapaxes(post.Lz, -1, -2), m.shape + m.shape[-1:])
-        return jax.scipy.linalg.solve_triangular(LzT, m[..., None], lower=False)[None, ..., 0]
-    Kinv = post.Kzz_inv if post.Kzz_inv.shape[0] > 1 else post.Kzz_inv[0]
-    return (jnp.einsum("kmn,pn->pm", Kinv, m) if Kinv.ndim == 3 else m @ Kinv.T)[None]
 
 
 def one_step(fitted, seq, num_draws: int = 200, seed: int = 0) -> dict[str, float]:  # noqa: ANN001

@@ -15,7 +15,17 @@ Derivation. Let ``A = L_z⁻¹ K_zx`` (M, N). The prior conditional is
 
 Hence one code path with ``B = A`` (whiten) or ``B = L_z⁻ᵀ A``; the marginal
 variance is ``k_xx − Σ_m A² + Σ_k (Fᵀ B)² + Σ_m d B²``. A point ``u`` (``S = 0``)
-gives ``p(f | u)`` itself, which the sampled-u estimator and the rollouts use.
+gives ``p(f | u)`` itself, which the sampled-u estimator of the training layer uses.
+
+Prediction and rollouts (``GPLayerPosterior.f_given_u`` in :mod:`rgp_zoo.gp.layer`,
+which the ``predict`` of every GP architecture and the GP-SSM's training rollout
+call) evaluate the same point-``u`` conditional with one ``u`` per sample path:
+the mean as ``K_xz α`` with ``α = K_zz⁻¹ u`` from :func:`inducing_weights`
+(``u = L_z v`` when whitened, so ``α = L_z⁻ᵀ v``: one triangular solve per draw,
+two unwhitened), formed once per path outside the time recursion so that each
+step costs ``O(M)`` per output and input; the variance as
+:func:`prior_variance` of ``A = L_z⁻¹ K_zx``, the term shared with
+:func:`projected_moments`.
 
 Summed variances. A Gaussian likelihood needs the marginal variances only through
 ``Σ_n var_pn`` (weighted by ``1/σ_p²``). With ``H = B Bᵀ`` (M, M) — ``H = G = A Aᵀ``
@@ -38,12 +48,12 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from rgp_zoo.gp.inducing import InducingPosterior
 from rgp_zoo.gp.linalg import diagonal, quadratic_traces, solve_lower, solve_upper
 
 __all__ = [
     "conditional",
-    "conditional_from_q",
+    "inducing_weights",
+    "prior_variance",
     "projected_moments",
     "projection",
     "summed_moments",
@@ -110,6 +120,50 @@ def conditional(
                              full_cov=full_cov)
 
 
+def prior_variance(A: jax.Array, Kxx: jax.Array) -> jax.Array:
+    """Marginal variance of ``p(f | u)``: ``k_xx − Σ_m A²``.
+
+    ``Σ_m A² = diag(Aᵀ A) = diag(K_xz K_zz⁻¹ K_zx)``.
+
+    Args:
+        A: ``(..., M, N)``, ``L_z⁻¹ K_zx``.
+        Kxx: ``(..., N)`` marginal prior variances.
+
+    Returns:
+        ``(..., N)``; not clipped at 0 (rounding can make it slightly negative
+        where ``x`` is an inducing input).
+    """
+    return Kxx - jnp.sum(A * A, axis=-2)
+
+
+def inducing_weights(Lz: jax.Array, u: jax.Array, *, whiten: bool) -> jax.Array:
+    """``α = K_zz⁻¹ u`` for draws ``u (..., P, M)``, so that ``E[f(x) | u] = K_xz α``.
+
+    Unwhitened: ``α = L_z⁻ᵀ (L_z⁻¹ u)``. Whitened the draw is ``v`` with
+    ``u = L_z v``, so ``α = L_z⁻ᵀ v``. Triangular solves (no inverse of ``K_zz``),
+    one system per output with the draws of the leading axes as right-hand
+    sides. Cost ``O(S P M²)`` for ``S`` draws.
+
+    Args:
+        Lz: ``(Pk, M, M)`` Cholesky factor of ``K_zz``, ``Pk ∈ {1, P}``.
+        u: ``(P, M)`` or ``(S, P, M)`` (any number of leading axes).
+        whiten: whether ``u`` holds ``v = L_z⁻¹ u``.
+
+    Returns:
+        ``α`` of the shape of ``u``.
+    """
+    P, M = u.shape[-2:]
+    Lp = jnp.broadcast_to(Lz, (P, M, M))
+
+    def weights(draw: jax.Array) -> jax.Array:  # (P, M)
+        w = draw[..., None] if whiten else solve_lower(Lp, draw[..., None])
+        return solve_upper(Lp, w)[..., 0]
+
+    for _ in range(u.ndim - 2):
+        weights = jax.vmap(weights)
+    return weights(u)
+
+
 def projected_moments(
     A: jax.Array, B: jax.Array, Kxx: jax.Array, q_loc: jax.Array,
     q_cov_factor: jax.Array | None = None, q_cov_diag: jax.Array | None = None, *,
@@ -126,7 +180,7 @@ def projected_moments(
     N = A.shape[-1]
     mean = _project(q_loc, B, "pm,mn->pn", "pm,pmn->pn")
     if not full_cov:
-        var = jnp.broadcast_to(Kxx - jnp.sum(A * A, axis=-2), (P, N))
+        var = jnp.broadcast_to(prior_variance(A, Kxx), (P, N))
         if q_cov_factor is not None:
             FtB = _project(q_cov_factor, B, "pmk,mn->pkn", "pmk,pmn->pkn")
             var = var + jnp.sum(FtB * FtB, axis=-2)
@@ -198,13 +252,3 @@ def summed_moments(
         var_sum = var_sum + jnp.sum(q_cov_diag * (h[0] if shared else h), axis=-1)
     return mean, var_sum
 
-
-def conditional_from_q(
-    Kzx: jax.Array, Kxx: jax.Array, Lz: jax.Array, q: InducingPosterior, *,
-    whiten: bool, full_cov: bool = False, summed_var: bool = False,
-) -> tuple[jax.Array, jax.Array]:
-    """:func:`conditional` with the moments read from an :class:`InducingPosterior`."""
-    return conditional(
-        Kzx, Kxx, Lz, q.loc, q.cov_factor, q.cov_diag, whiten=whiten, full_cov=full_cov,
-        summed_var=summed_var,
-    )

@@ -38,9 +38,10 @@ References: Titsias 2009; Hensman et al. 2013, 2015 (SVGP).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
-from typing import Literal
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +50,13 @@ import numpyro
 import numpyro.distributions as dist
 from numpyro.distributions import constraints
 
-from rgp_zoo.gp.conditional import conditional, projected_moments, summed_moments
+from rgp_zoo.gp.conditional import (
+    conditional,
+    inducing_weights,
+    prior_variance,
+    projected_moments,
+    summed_moments,
+)
 from rgp_zoo.gp.inducing import (
     Q_FAMILIES,
     InducingPosterior,
@@ -57,13 +64,14 @@ from rgp_zoo.gp.inducing import (
     inducing_prior,
     softplus_tril,
 )
-from rgp_zoo.gp.kernels import KERNELS, get_kernel
+from rgp_zoo.gp.kernels import KERNELS, Kernel, get_kernel
 from rgp_zoo.gp.linalg import cholesky, inverse_cholesky, triangular_inverse
 
 __all__ = [
     "GPLayerPosterior",
     "SparseGPConfig",
     "init_inducing_inputs",
+    "layer_params",
     "layer_posterior",
     "sparse_gp_guide",
     "sparse_gp_model",
@@ -337,21 +345,33 @@ def _kernel_blocks(
     config: SparseGPConfig, d_out: int,
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """``Kzz (Pk, M, M)`` (no jitter), ``Kzx (Pk, M, N)``, ``kxx (Pk, N)``."""
-    kernel = get_kernel(config.kernel)
-    if config.kernel_batch:
-        _warn_batched_cholesky_hazard(d_out)
+    kernel = layer_kernel(variance, lengthscale, config, d_out)
     if not config.kernel_batch:
-        Kzz = kernel(Z, Z, variance, lengthscale)[None]
-        Kzx = kernel(Z, X, variance, lengthscale)[None]
-        kxx = kernel.diag(X, variance, lengthscale)[None]
-    else:
-        Zb = jnp.broadcast_to(Z, (d_out,) + Z.shape[-2:])
-        vb = jnp.broadcast_to(variance, (d_out,))
-        lb = jnp.broadcast_to(lengthscale, (d_out, lengthscale.shape[-1]))
-        Kzz = jax.vmap(lambda z, v, ls: kernel(z, z, v, ls))(Zb, vb, lb)
-        Kzx = jax.vmap(lambda z, v, ls: kernel(z, X, v, ls))(Zb, vb, lb)
-        kxx = jax.vmap(lambda v, ls: kernel.diag(X, v, ls))(vb, lb)
+        return kernel(Z, Z)[None], kernel(Z, X)[None], kernel.diag(X)[None]
+    _warn_batched_cholesky_hazard(d_out)
+    Zb = jnp.broadcast_to(Z, (d_out,) + Z.shape[-2:])
+    Kzz = jax.vmap(lambda k, z: k(z, z))(kernel, Zb)
+    Kzx = jax.vmap(lambda k, z: k(z, X))(kernel, Zb)
+    kxx = jax.vmap(lambda k: k.diag(X))(kernel)
     return Kzz, Kzx, kxx
+
+
+def layer_kernel(
+    variance: jax.Array, lengthscale: jax.Array, config: SparseGPConfig, d_out: int
+) -> Kernel:
+    """The layer's kernel value at its hyperparameters (``config.kernel`` by name).
+
+    With one kernel matrix per output (``config.kernel_batch``) the value's leaves
+    get a leading output axis (``variance (P,)``, ``lengthscale (P, D)``), so the
+    kernel is evaluated per output by ``jax.vmap`` over it.
+    """
+    family = get_kernel(config.kernel)
+    if not config.kernel_batch:
+        return family.kernel(variance, lengthscale)
+    return family.kernel(
+        jnp.broadcast_to(variance, (d_out,)),
+        jnp.broadcast_to(lengthscale, (d_out, lengthscale.shape[-1])),
+    )
 
 
 def sparse_gp_model(
@@ -408,51 +428,57 @@ def sparse_gp_guide(*, d_in: int, d_out: int, config: SparseGPConfig) -> jax.Arr
 
 @partial(
     jax.tree_util.register_dataclass,
-    data_fields=["Z", "variance", "lengthscale", "Lz", "Kzz_inv", "q"],
-    meta_fields=["whiten", "kernel"],
+    data_fields=["Z", "kernel", "Lz", "Lz_inv", "q"],
+    meta_fields=["whiten"],
 )
 @dataclass(frozen=True)
 class GPLayerPosterior:
     """What a fitted layer needs at prediction, computed once per fit.
 
+    ``p(f | u)`` at new inputs is the point-``u`` case of the one conditional
+    (:mod:`rgp_zoo.gp.conditional`): mean ``K_xz α`` with ``α = K_zz⁻¹ u`` from
+    :func:`~rgp_zoo.gp.conditional.inducing_weights` (once per sample path), and
+    variance :func:`~rgp_zoo.gp.conditional.prior_variance` of ``A = L_z⁻¹ K_zx``,
+    projected with ``L_z⁻¹`` as a matrix as the training layer does (one product
+    per step inside a rollout; a triangular solve there costs 15-50x on CPU).
+
     Attributes:
         Z: ``(M, D)`` or ``(P, M, D)``.
-        variance, lengthscale: kernel hyperparameters (posterior medians when
-            variational).
-        Lz: ``(Pk, M, M)``.
-        Kzz_inv: ``(Pk, M, M)``, for the conditional variance of ``p(f | u)``.
+        kernel: the kernel value at the fitted hyperparameters (posterior medians
+            when variational); its leaves have a leading ``(P,)`` axis when
+            ``Pk = P``.
+        Lz: ``(Pk, M, M)`` Cholesky factor of ``K_zz`` (jitter included).
+        Lz_inv: ``(Pk, M, M)``, ``L_z⁻¹``.
         q: q(u) (over v when whitened).
         whiten: parameterisation.
-        kernel: registry name.
     """
 
     Z: jax.Array
-    variance: jax.Array
-    lengthscale: jax.Array
+    kernel: Kernel
     Lz: jax.Array
-    Kzz_inv: jax.Array
+    Lz_inv: jax.Array
     q: InducingPosterior
     whiten: bool
-    kernel: str
+
+    def alpha(self, u: jax.Array) -> jax.Array:
+        """``α = K_zz⁻¹ u`` ``(…, P, M)`` for draws ``u (…, P, M)`` of the ``u`` site.
+
+        Whitened, the site holds ``v`` (``u = L_z v``), so ``α = L_z⁻ᵀ v``
+        (:func:`~rgp_zoo.gp.conditional.inducing_weights`). ``α`` of ``q.loc`` is
+        the posterior mean's.
+        """
+        return inducing_weights(self.Lz, u, whiten=self.whiten)
 
     def sample_alpha(self, key: jax.Array, num_paths: int) -> jax.Array:
         """Draw ``u_s ~ q(u)`` and return ``α_s = K_zz⁻¹ u_s`` ``(S, P, M)``.
 
-        Then ``E[f(x) | u_s] = K_xz α_s`` costs ``O(M)`` per output and input.
-        Whitened: ``u = L_z v`` so ``α = L_z⁻ᵀ v``. One jitted program (compiled
-        once per shape, not once per operation).
+        Then ``E[f(x) | u_s] = K_xz α_s`` costs ``O(M)`` per output and input. One
+        jitted program (compiled once per shape, not once per operation).
         """
         return _sample_alpha(self, key, num_paths)
 
     def _sample_alpha(self, key: jax.Array, num_paths: int) -> jax.Array:
-        v = self.q.sample(key, (num_paths,))  # (S, P, M)
-        Lz = self.Lz  # (Pk, M, M)
-        if self.whiten:
-            LzT = jnp.broadcast_to(jnp.swapaxes(Lz, -1, -2), v.shape[1:] + v.shape[-1:])
-            return jax.vmap(lambda vs: jax.scipy.linalg.solve_triangular(
-                LzT, vs[..., None], lower=False)[..., 0])(v)
-        return jnp.einsum("kmn,spn->spm", self.Kzz_inv, v) if Lz.shape[0] > 1 else \
-            jnp.einsum("mn,spn->spm", self.Kzz_inv[0], v)
+        return self.alpha(self.q.sample(key, (num_paths,)))  # (S, P, M)
 
     def f_given_u(
         self, X: jax.Array, alpha: jax.Array
@@ -460,25 +486,22 @@ class GPLayerPosterior:
         """``p(f | u)`` moments at ``X (S, D)`` for per-path ``α (S, P, M)``.
 
         Returns:
-            ``mean (S, P)``, ``var (S, P)``.
+            ``mean (S, P)``, ``var (S, P)`` (clipped at 0).
         """
-        kernel = get_kernel(self.kernel)
         if self.Lz.shape[0] == 1:
-            Kxz = kernel(X, self.Z, self.variance, self.lengthscale)  # (S, M)
+            Kxz = self.kernel(X, self.Z)  # (S, M)
             mean = jnp.einsum("sm,spm->sp", Kxz, alpha)
-            q = jnp.sum((Kxz @ self.Kzz_inv[0]) * Kxz, axis=-1)
-            kxx = kernel.diag(X, self.variance, self.lengthscale)
-            var = jnp.broadcast_to((kxx - q)[:, None], mean.shape)
+            Ki = jnp.swapaxes(self.Lz_inv, -1, -2) @ self.Lz_inv
+            q = jnp.sum((Kxz @ Ki[0]) * Kxz, axis=-1)
+            var = jnp.broadcast_to((self.kernel.diag(X) - q)[:, None], mean.shape)
         else:
             P = alpha.shape[1]
             Zb = jnp.broadcast_to(self.Z, (P,) + self.Z.shape[-2:])
-            vb = jnp.broadcast_to(self.variance, (P,))
-            lb = jnp.broadcast_to(self.lengthscale, (P, self.lengthscale.shape[-1]))
-            Kxz = jax.vmap(lambda z, v, ls: kernel(X, z, v, ls))(Zb, vb, lb)  # (P,S,M)
+            Kxz = jax.vmap(lambda k, z: k(X, z))(self.kernel, Zb)  # (P, S, M)
             mean = jnp.einsum("psm,spm->sp", Kxz, alpha)
-            q = jnp.einsum("psm,pmn,psn->ps", Kxz, self.Kzz_inv, Kxz)
-            kxx = jax.vmap(lambda v, ls: kernel.diag(X, v, ls))(vb, lb)
-            var = (kxx - q).T
+            A = self.Lz_inv @ jnp.swapaxes(Kxz, -1, -2)  # (P, M, S)
+            kxx = jax.vmap(lambda k: k.diag(X))(self.kernel)  # (P, S)
+            var = prior_variance(A, kxx).T
         return mean, jnp.maximum(var, 0.0)
 
 
@@ -489,12 +512,11 @@ def _posterior_factors(
     Z: jax.Array, variance: jax.Array, lengthscale: jax.Array, *,
     config: SparseGPConfig, d_out: int,
 ) -> tuple[jax.Array, jax.Array]:
-    """``L_z`` and ``K_zz⁻¹`` ``(Pk, M, M)`` (concrete inputs: escalating jitter)."""
+    """``L_z`` and ``L_z⁻¹`` ``(Pk, M, M)`` (concrete inputs: escalating jitter)."""
     X0 = jnp.zeros((1, Z.shape[-1]), dtype=Z.dtype)
     Kzz, _, _ = _kernel_blocks(X0, Z, variance, lengthscale, config, d_out)
     Lz = cholesky(Kzz, config.jitter)
-    Lz_inv = triangular_inverse(Lz)
-    return Lz, jnp.swapaxes(Lz_inv, -1, -2) @ Lz_inv
+    return Lz, triangular_inverse(Lz)
 
 
 #: :func:`_posterior_factors` as one program (the jitter used once)
@@ -503,46 +525,71 @@ _posterior_factors_jit = jax.jit(
 )
 
 
-def _param(params: dict[str, np.ndarray], prefix: str, name: str) -> jax.Array:
-    key = f"{prefix}/{name}" if prefix else name
-    return jnp.asarray(params[key])
+def layer_params(params: Mapping[str, Any], prefix: str) -> dict[str, jax.Array]:
+    """The parameters of the layer declared under ``scope(prefix=prefix)``.
+
+    Args:
+        params: values by full site name, as a fit or a trace returns them.
+        prefix: the layer's scope prefix (``"f"``, ``"layer0/f"``; ``""`` for a
+            layer declared outside any scope).
+
+    Returns:
+        The layer's own values by the names it declares them under (``Z``,
+        ``kernel/variance``, ``q_loc`` …; see the module docstring): the site
+        names NumPyro's ``handlers.scope`` gives them are ``f"{prefix}/{name}"``.
+    """
+    if not prefix:
+        return {k: jnp.asarray(v) for k, v in params.items()}
+    start = f"{prefix}/"
+    return {k[len(start):]: jnp.asarray(v) for k, v in params.items()
+            if k.startswith(start)}
 
 
 def layer_posterior(
-    params: dict[str, np.ndarray], prefix: str, d_out: int, config: SparseGPConfig
+    params: Mapping[str, Any], prefix: str, d_out: int, config: SparseGPConfig
 ) -> GPLayerPosterior:
     """Build the prediction-time cache of a fitted layer from constrained params.
 
     Args:
         params: constrained parameter values by full site name.
-        prefix: the layer's scope prefix (e.g. ``"f"``).
+        prefix: the layer's scope prefix (e.g. ``"f"``; see :func:`layer_params`).
         d_out: P.
         config: the layer's configuration.
+
+    Raises:
+        KeyError: a site of the layer is missing from ``params`` (names it).
     """
+    own = layer_params(params, prefix)
+
+    def param(name: str) -> jax.Array:
+        try:
+            return own[name]
+        except KeyError:
+            where = f"{prefix}/{name}" if prefix else name
+            raise KeyError(f"layer {prefix!r} has no parameter {where!r}") from None
+
     if config.hyperparameters == "point":
-        variance = _param(params, prefix, "kernel/variance")
-        lengthscale = _param(params, prefix, "kernel/lengthscale")
+        variance = param("kernel/variance")
+        lengthscale = param("kernel/lengthscale")
     else:  # LogNormal median
-        variance = jnp.exp(_param(params, prefix, "kernel/variance_loc"))
-        lengthscale = jnp.exp(_param(params, prefix, "kernel/lengthscale_loc"))
-    Z = _param(params, prefix, "Z")
+        variance = jnp.exp(param("kernel/variance_loc"))
+        lengthscale = jnp.exp(param("kernel/lengthscale_loc"))
+    Z = param("Z")
     # jitted: eagerly, every operation would be compiled on its own (the 29
     # joints of the skeleton GP-NARX: 7.9 s, now 3.9 s); on concrete values the
     # jitter is escalated eagerly where the one-jitter factor failed
-    Lz, Kzz_inv = _posterior_factors_jit(Z, variance, lengthscale, config=config,
-                                         d_out=d_out)
-    traced = isinstance(Kzz_inv, jax.core.Tracer)  # inside a model: jitter once
-    if not traced and not bool(jnp.all(jnp.isfinite(Kzz_inv))):
-        Lz, Kzz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
-                                         d_out=d_out)
-    loc = _param(params, prefix, "q_loc")
+    Lz, Lz_inv = _posterior_factors_jit(Z, variance, lengthscale, config=config,
+                                        d_out=d_out)
+    traced = isinstance(Lz_inv, jax.core.Tracer)  # inside a model: jitter once
+    if not traced and not bool(jnp.all(jnp.isfinite(Lz_inv))):
+        Lz, Lz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
+                                        d_out=d_out)
+    loc = param("q_loc")
     if config.q_family == "full":
-        q = InducingPosterior(loc, _param(params, prefix, "q_scale_tril"), None,
-                              factor_is_tril=True)
+        q = InducingPosterior(loc, param("q_scale_tril"), None, factor_is_tril=True)
     elif config.q_family == "mean_field":
-        q = InducingPosterior(loc, None, _param(params, prefix, "q_scale") ** 2)
+        q = InducingPosterior(loc, None, param("q_scale") ** 2)
     else:
-        q = InducingPosterior(loc, _param(params, prefix, "q_cov_factor"),
-                              _param(params, prefix, "q_cov_diag"))
-    return GPLayerPosterior(Z, variance, lengthscale, Lz, Kzz_inv, q, config.whiten,
-                            config.kernel)
+        q = InducingPosterior(loc, param("q_cov_factor"), param("q_cov_diag"))
+    kernel = layer_kernel(variance, lengthscale, config, d_out)
+    return GPLayerPosterior(Z, kernel, Lz, Lz_inv, q, config.whiten)

@@ -73,13 +73,13 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import (
     GPLayerPosterior,
     SparseGPConfig,
+    layer_params,
     layer_posterior,
     q_u,
     sparse_gp_guide,
     sparse_gp_model,
 )
 from rgp_zoo.gp.likelihoods import noise_variance
-from rgp_zoo.gp.linalg import solve_upper
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.infer.rollout import check_seed_window
 from rgp_zoo.models.base import (
@@ -191,37 +191,27 @@ class Config:
         return int(self.encoder.window or 10)
 
 
-def _alpha(post: GPLayerPosterior, u: jax.Array) -> jax.Array:
-    """``α = K_zz⁻¹ u`` ``(P, M)`` for one draw of the inducing outputs.
-
-    Whitened, the site holds ``v`` with ``u = L_z v``, so ``α = L_z⁻ᵀ v`` (the
-    algebra of :meth:`GPLayerPosterior.sample_alpha`, for a given draw).
-    """
-    P, M = u.shape
-    if post.whiten:
-        Lz = jnp.broadcast_to(post.Lz, (P, M, M))
-        return solve_upper(Lz, u[..., None])[..., 0]
-    return jnp.einsum("pmn,pn->pm", jnp.broadcast_to(post.Kzz_inv, (P, M, M)), u)
-
-
 def _declare_transition(
-    X0: jax.Array, d_out: int, gp: SparseGPConfig
+    X0: jax.Array, d_out: int, gp: SparseGPConfig, prefix: str = "f"
 ) -> tuple[GPLayerPosterior, jax.Array]:
-    """Declare the f layer's sites (call under ``scope("f")``); return its cache and u.
+    """Declare the transition layer's sites; return its cache and ``u``'s draw.
+
+    The sites are declared under ``scope(prefix)``, and the cache is built from
+    the layer's own params (:func:`~rgp_zoo.gp.layer.layer_params`).
 
     ``sparse_gp_model`` declares ``Z``, the kernel and ``u`` (its moments at ``X0``
     are not needed); ``q_u`` reads q(u)'s params, which ``layer_posterior`` wants.
     """
 
     def declare() -> None:
-        sparse_gp_model(X0, d_out=d_out, config=gp)
-        q_u(d_out, gp)
+        with handlers.scope(prefix=prefix):
+            sparse_gp_model(X0, d_out=d_out, config=gp)
+            q_u(d_out, gp)
 
     tr = handlers.trace(declare).get_trace()
     params = {k: s["value"] for k, s in tr.items() if s["type"] == "param"}
-    (u_site,) = [s for s in tr.values() if s["type"] == "sample"]
-    prefix = u_site["name"][: -len("/u")]
-    return layer_posterior(params, prefix, d_out, gp), u_site["value"]
+    (u,) = [s["value"] for s in tr.values() if s["type"] == "sample"]
+    return layer_posterior(params, prefix, d_out, gp), u
 
 
 def _rollout(
@@ -377,11 +367,10 @@ class GPSSM(SVIArchitecture):
             eps = numpyro.sample(
                 "x_noise", Normal(jnp.zeros((B, T - 1, D), y.dtype), 1.0).to_event(3)
             )
-        with handlers.scope(prefix="f"):
-            post, u_f = _declare_transition(
-                jnp.concatenate([x0, u[:, 0]], -1), D, config.gp
-            )
-        alpha = jnp.broadcast_to(_alpha(post, u_f), (B,) + u_f.shape)
+        post, u_f = _declare_transition(
+            jnp.concatenate([x0, u[:, 0]], -1), D, config.gp
+        )
+        alpha = jnp.broadcast_to(post.alpha(u_f), (B,) + u_f.shape)
         noise_x = noise_variance("noise_x", D, config.init_noise_x, config.min_noise)
         xs = _rollout(post, alpha, noise_x, x0, u[:, :-1], eps)
         noise_y = noise_variance("noise_y", P, config.init_noise_y, config.min_noise)
@@ -433,7 +422,7 @@ class GPSSM(SVIArchitecture):
         W, D = config.window, config.latent_dim
         h = check_seed_window(sequence, seed_length, horizon, W)
         P = int(np.shape(params["noise_y"])[0])
-        d_u = int(np.shape(params["f/Z"])[-1]) - D
+        d_u = int(np.shape(layer_params(params, "f")["Z"])[-1]) - D
         if sequence.D_y != P:
             raise IncompatibleDataError(
                 f"sequence {sequence.name!r} has D_y={sequence.D_y} but the model was "

@@ -310,7 +310,7 @@ def test_layer_posterior_matches_the_eager_factors_and_escalates_jitter():
     K = get_kernel("rbf")(params["f/Z"], params["f/Z"], 1.3, params["f/kernel/lengthscale"])
     L = cholesky(jnp.asarray(K), 1e-6)
     np.testing.assert_allclose(post.Lz[0], L, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(post.Kzz_inv[0], np.linalg.inv(L @ L.T), rtol=1e-9)
+    np.testing.assert_allclose(post.Lz_inv[0], np.linalg.inv(L), rtol=1e-9)
     # five identical inducing points: singular K, which 1e-16 relative jitter
     # cannot factor; the eager fallback escalates it
     from rgp_zoo.gp.linalg import add_jitter
@@ -319,7 +319,7 @@ def test_layer_posterior_matches_the_eager_factors_and_escalates_jitter():
     assert not np.all(np.isfinite(jnp.linalg.cholesky(add_jitter(singular, 1e-16))))
     bad = dict(params, **{"f/Z": np.zeros((5, 3))})
     post = layer_posterior(bad, "f", 2, dataclasses.replace(cfg, jitter=1e-16))
-    assert np.all(np.isfinite(post.Kzz_inv))
+    assert np.all(np.isfinite(post.Lz_inv))
     ref = cholesky(singular, 1e-16)  # escalated
     np.testing.assert_allclose(post.Lz[0], ref, rtol=1e-12)
 

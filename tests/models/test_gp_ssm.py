@@ -53,9 +53,7 @@ def test_recovers_the_kink_transition():
         seed=0,
     )
     post = layer_posterior(fitted.params, "f", 1, cfg.gp)
-    alpha = jax.scipy.linalg.solve_triangular(
-        post.Lz[0].T, post.q.loc.T, lower=False
-    ).T[None]  # posterior mean of f
+    alpha = post.alpha(post.q.loc)[None]  # posterior mean of f
     grid = np.linspace(np.quantile(x, 0.02), np.quantile(x, 0.98), 100)
     f, _ = post.f_given_u(
         jnp.asarray(grid[:, None]), jnp.broadcast_to(alpha, (100,) + alpha.shape[1:])

@@ -148,9 +148,7 @@ def _kalman_one_step(y, u, a, b, c, q, r):
 def _linear_weights(fitted, prefix, config):
     """The posterior-mean map of a linear-kernel layer, ``w (D_in,)`` (one output)."""
     post = layer_posterior(fitted.params, prefix, 1, config)
-    alpha = jax.scipy.linalg.solve_triangular(
-        post.Lz[0].T, post.q.loc.T, lower=False
-    ).T[None]  # α = L_z⁻ᵀ E[v]
+    alpha = post.alpha(post.q.loc)[None]  # α = L_z⁻ᵀ E[v]
     D = post.Z.shape[-1]
     mean, _ = post.f_given_u(
         jnp.eye(D), jnp.broadcast_to(alpha, (D,) + alpha.shape[1:])
