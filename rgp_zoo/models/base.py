@@ -587,3 +587,10 @@ class DelegatingArchitecture(Architecture):
     ) -> tuple[Architecture, SequenceBatch, Any]:
         """Check ``train`` and return ``(architecture, its data, its config)``."""
         raise NotImplementedError
+
+    def svi_problem(
+        self, data: SequenceBatch, config: Any
+    ) -> tuple[SVIArchitecture, SequenceBatch, Any] | None:
+        """The delegate's SVI problem, on the data and config :meth:`delegate` gives."""
+        arch, data, config = self.delegate(data, config)
+        return arch.svi_problem(data, config)

@@ -40,7 +40,6 @@ from rgp_zoo.models.base import (
     DelegatingArchitecture,
     FittedModel,
     IncompatibleDataError,
-    SVIArchitecture,
     config_from_dict,
     config_to_dict,
 )
@@ -174,16 +173,6 @@ class MixedMotion(DelegatingArchitecture):
                 f"classes {sorted(missing)} do not occur in the training data "
                 f"(labels found: {sorted({str(s.label) for s in data})})"
             )
-
-    def svi_problem(
-        self, data: SequenceBatch, config: Config
-    ) -> tuple[SVIArchitecture, SequenceBatch, Any] | None:
-        """The base's problem on ``data`` with the class channels appended."""
-        from rgp_zoo.models import get_architecture
-
-        base = get_architecture(config.base)
-        augmented = self._augment(data, config)
-        return base.svi_problem(augmented, config.build_base_config(base))
 
     def _base_fitted(self, fitted: FittedModel) -> FittedModel:
         cfg: Config = fitted.config
