@@ -8,7 +8,10 @@ the compiled step is cached across fits of the same architecture, config and dat
 shapes (seeds, tests, benchmark tasks). The step's parameter state is packed
 (:mod:`rgp_zoo._fast.packing`: the small arrays in one vector, which the optimiser
 updates as one) and, with the optimiser state, donated. Caching, packing and the
-key pool are CPU tuning behind the switch of :mod:`rgp_zoo._fast`.
+key pool are CPU tuning behind the switch of :mod:`rgp_zoo._fast`. The optimiser,
+the learning rate of each step and the freeze rule are those every trainer shares
+(:mod:`rgp_zoo.infer.optim`); a frozen site's gradient is zeroed before the
+optimiser sees it, so its Adam moments decay while it is held.
 
 Training data are arrays with one axis per minibatched unit (the architecture's
 ``batch_axis``: axis 0 unless it says otherwise); entries without one (masks,
@@ -33,6 +36,7 @@ from numpyro.optim import optax_to_numpyro
 from rgp_zoo._fast import CompiledCache, ParamPacking, pack_limit, site_keys
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
+from rgp_zoo.infer.optim import DivergenceError, adam, frozen, learning_rates
 from rgp_zoo.models.base import (
     FittedModel,
     as_training_batch,
@@ -75,59 +79,6 @@ def minibatch(
             for k, v in data.items()}
 
 
-class DivergenceError(FloatingPointError):
-    """SVI produced a non-finite loss; the message says when, and what went bad.
-
-    Attributes:
-        step: the first step whose loss was non-finite.
-        last_finite_elbo: the last finite ELBO per observation (NaN if none).
-        bad_params: parameter names that are non-finite after that step.
-        bad_terms: ELBO terms (site names) that were non-finite at that step.
-        bad_grads: parameter names whose gradient was non-finite at that step.
-        learning_rate: the learning rate of that step (``None``: unknown).
-        note: what else is known (a diagnosis that could not be completed, the
-            largest training value); empty when nothing.
-    """
-
-    def __init__(
-        self, step: int, last_finite_elbo: float, bad_params: list[str],
-        bad_terms: list[str], *, bad_grads: list[str] | None = None,
-        learning_rate: float | None = None, note: str = "",
-    ) -> None:
-        self.step, self.last_finite_elbo = step, last_finite_elbo
-        self.bad_params, self.bad_terms = bad_params, bad_terms
-        self.bad_grads = list(bad_grads or [])
-        self.learning_rate, self.note = learning_rate, note
-        known = learning_rate is not None
-        at = f" (learning rate {learning_rate:g})" if known else ""
-        lr_hint = "a smaller learning rate" + (
-            f" than {learning_rate:g}" if known else ""
-        )
-        super().__init__(
-            f"SVI diverged at step {step}{at}: loss became non-finite (last finite "
-            f"ELBO per observation {last_finite_elbo:.6g}); non-finite ELBO terms: "
-            f"{bad_terms or 'none identified'}; non-finite gradients: "
-            f"{self.bad_grads or 'none identified'}; non-finite parameters after the "
-            f"step: {bad_params or 'none'}.{' ' + note if note else ''} Try "
-            f"{lr_hint}, a larger jitter or a larger initial noise."
-        )
-
-    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
-        # the default (cls, (message,)) cannot rebuild the keyword attributes
-        return _rebuild_divergence, (
-            self.step, self.last_finite_elbo, self.bad_params, self.bad_terms,
-            self.bad_grads, self.learning_rate, self.note,
-        )
-
-
-def _rebuild_divergence(
-    step: int, last_finite_elbo: float, bad_params: list[str], bad_terms: list[str],
-    bad_grads: list[str], learning_rate: float | None, note: str,
-) -> DivergenceError:
-    return DivergenceError(step, last_finite_elbo, bad_params, bad_terms,
-                           bad_grads=bad_grads, learning_rate=learning_rate, note=note)
-
-
 def batch_schedule(n: int, batch_size: int | None, steps: int, seed: int) -> np.ndarray:
     """Minibatch indices ``(steps, B)``: a fresh permutation of ``n`` per epoch."""
     if batch_size is None or batch_size >= n:
@@ -143,7 +94,7 @@ def _freeze_mask(params: dict[str, Any], patterns: tuple[str, ...]) -> dict[str,
     # one 0/1 per leaf: a site's value may be a pytree (flax_module's ``name$params``)
     out = {}
     for k, v in params.items():
-        m = jnp.asarray(0.0 if any(p in k for p in patterns) else 1.0)
+        m = jnp.asarray(0.0 if frozen(k, patterns) else 1.0)
         out[k] = jax.tree.map(lambda _, m=m: m, v)
     return out
 
@@ -254,8 +205,12 @@ class SVISetup:
         return transform_fn(self.transforms, self.unpack(state))
 
     def freeze_mask(self, patterns: tuple[str, ...] = ()) -> tuple[jax.Array, ...]:
-        """The step's ``mask``: 0 for the sites whose names contain one of
-        ``patterns`` (held fixed), 1 elsewhere, in the layout of ``state``."""
+        """The step's ``mask``: 0 where a stage of ``freeze=patterns`` holds a site.
+
+        0 for the sites whose names contain one of ``patterns`` (held fixed:
+        :func:`~rgp_zoo.infer.optim.frozen`), 1 elsewhere, in the layout of
+        ``state``.
+        """
         packing = self.packing  # structure only: ``state`` may have been donated
         names = jax.tree.unflatten(packing.treedef, [0.0] * len(packing.shapes))
         return packing.pack_mask(_freeze_mask(names, patterns))
@@ -291,8 +246,10 @@ def _cache_key(arch: Any, config: Any, train_config: TrainConfig, n_total: int,
 def _hashable_key(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, *extra: Any
 ) -> tuple | None:
-    """What a model and guide of ``arch`` close over (and ``extra``), as a hashable
-    key, or ``None`` for an unhashable config or architecture state."""
+    """What a model and guide of ``arch`` close over (and ``extra``), hashable.
+
+    ``None`` for an unhashable config or architecture state.
+    """
     key = (type(arch), tuple(sorted(vars(arch).items())), config, n_total,
            int(train_config.num_particles), bool(jax.config.jax_enable_x64), *extra)
     try:
@@ -341,13 +298,12 @@ def _build_step(
     arch: Any, config: Any, train_config: TrainConfig, n_total: int, full_batch: bool,
     packing: ParamPacking, axes: dict[str, int | None],
 ) -> tuple[Callable[..., Any], TraceMeanField_ELBO, optax.GradientTransformation]:
-    """The jitted step over packed parameters, its ELBO and its optimiser (which
-    initialises the state)."""
+    """The jitted step over packed parameters, its ELBO and its optimiser.
+
+    The optimiser (:func:`~rgp_zoo.infer.optim.adam`) initialises the state.
+    """
     elbo = TraceMeanField_ELBO(num_particles=train_config.num_particles)
-    transforms = [optax.scale_by_adam()]
-    if train_config.clip_norm is not None:
-        transforms.insert(0, optax.clip_by_global_norm(train_config.clip_norm))
-    tx = optax.chain(*transforms)
+    tx = adam(train_config)
     loss_fn = svi_loss(arch, config, n_total, elbo)
 
     def packed_loss(state, k, batch, tfs):  # noqa: ANN001, ANN202
@@ -500,14 +456,14 @@ def fit_svi(
                               seed)
     # keys and indices live on the host: a step call slices nothing on the device
     step_keys = np.asarray(jax.random.split(key, total))
-    lrs, masks, stage_of, stage_end = [], [], [], []
+    lrs = learning_rates(train_config)
+    masks, stage_of, stage_end = [], [], []
     for i, stage in enumerate(train_config.stages):
         mask = setup.freeze_mask(stage.freeze)
         for _ in range(stage.steps):
-            lrs.append(stage.learning_rate)
             masks.append(mask)
             stage_of.append(i)
-        stage_end.append(len(lrs))
+        stage_end.append(len(masks))
     rule = train_config.convergence
 
     bar = None

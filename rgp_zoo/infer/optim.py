@@ -1,0 +1,111 @@
+"""What every trainer of the zoo shares: the optimiser, the freeze rule, divergence.
+
+A :class:`~rgp_zoo.core.config.TrainConfig` trains by Adam (optax's defaults),
+after a global gradient-norm clip when ``clip_norm`` is set, with a learning rate
+that is constant within each of its stages:
+
+* :func:`adam` is the optax chain; its updates are Adam's direction, not yet
+  scaled by the learning rate;
+* :func:`learning_rates` is the learning rate of every step, the stages' schedule.
+  A trainer passes the step's rate to its compiled step as an argument and
+  descends by it, so one compiled step serves every stage (and the SVI step of
+  :mod:`rgp_zoo.infer.fit` is cached across fits whatever their schedule);
+* :func:`frozen` is the freeze rule: a stage holds fixed every parameter whose
+  name contains one of its ``freeze`` substrings;
+* :class:`DivergenceError` is what a trainer raises when the loss becomes NaN or
+  inf: the step, the last finite value of the objective, and what went
+  non-finite.
+
+The trainer is :func:`~rgp_zoo.infer.fit.fit_svi`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import optax
+
+from rgp_zoo.core.config import TrainConfig
+
+__all__ = ["DivergenceError", "adam", "frozen", "learning_rates"]
+
+
+def adam(train_config: TrainConfig) -> optax.GradientTransformation:
+    """The optimiser of ``train_config``: clip (when ``clip_norm`` is set), then Adam.
+
+    The chain ends with Adam's scaling (``optax.scale_by_adam``, its default
+    moments and epsilon): its updates are the direction of the step, which the
+    trainer scales by the step's learning rate (:func:`learning_rates`).
+    """
+    transforms = [optax.scale_by_adam()]
+    if train_config.clip_norm is not None:
+        transforms.insert(0, optax.clip_by_global_norm(train_config.clip_norm))
+    return optax.chain(*transforms)
+
+
+def learning_rates(train_config: TrainConfig) -> list[float]:
+    """The learning rate of each step, ``total_steps`` of them, stage after stage."""
+    return [s.learning_rate for s in train_config.stages for _ in range(s.steps)]
+
+
+def frozen(name: str, patterns: Iterable[str]) -> bool:
+    """Whether a stage whose ``freeze`` is ``patterns`` holds parameter ``name`` fixed.
+
+    It does when ``name`` contains one of the substrings; a substring that matches
+    no parameter is ignored, so one schedule serves several architectures.
+    """
+    return any(p in name for p in patterns)
+
+
+class DivergenceError(FloatingPointError):
+    """SVI produced a non-finite loss; the message says when, and what went bad.
+
+    Attributes:
+        step: the first step whose loss was non-finite.
+        last_finite_elbo: the last finite ELBO per observation (NaN if none).
+        bad_params: parameter names that are non-finite after that step.
+        bad_terms: ELBO terms (site names) that were non-finite at that step.
+        bad_grads: parameter names whose gradient was non-finite at that step.
+        learning_rate: the learning rate of that step (``None``: unknown).
+        note: what else is known (a diagnosis that could not be completed, the
+            largest training value); empty when nothing.
+    """
+
+    def __init__(
+        self, step: int, last_finite_elbo: float, bad_params: list[str],
+        bad_terms: list[str], *, bad_grads: list[str] | None = None,
+        learning_rate: float | None = None, note: str = "",
+    ) -> None:
+        self.step, self.last_finite_elbo = step, last_finite_elbo
+        self.bad_params, self.bad_terms = bad_params, bad_terms
+        self.bad_grads = list(bad_grads or [])
+        self.learning_rate, self.note = learning_rate, note
+        known = learning_rate is not None
+        at = f" (learning rate {learning_rate:g})" if known else ""
+        lr_hint = "a smaller learning rate" + (
+            f" than {learning_rate:g}" if known else ""
+        )
+        super().__init__(
+            f"SVI diverged at step {step}{at}: loss became non-finite (last finite "
+            f"ELBO per observation {last_finite_elbo:.6g}); non-finite ELBO terms: "
+            f"{bad_terms or 'none identified'}; non-finite gradients: "
+            f"{self.bad_grads or 'none identified'}; non-finite parameters after the "
+            f"step: {bad_params or 'none'}.{' ' + note if note else ''} Try "
+            f"{lr_hint}, a larger jitter or a larger initial noise."
+        )
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # the default (cls, (message,)) cannot rebuild the keyword attributes
+        return _rebuild_divergence, (
+            self.step, self.last_finite_elbo, self.bad_params, self.bad_terms,
+            self.bad_grads, self.learning_rate, self.note,
+        )
+
+
+def _rebuild_divergence(
+    step: int, last_finite_elbo: float, bad_params: list[str], bad_terms: list[str],
+    bad_grads: list[str], learning_rate: float | None, note: str,
+) -> DivergenceError:
+    return DivergenceError(step, last_finite_elbo, bad_params, bad_terms,
+                           bad_grads=bad_grads, learning_rate=learning_rate, note=note)
