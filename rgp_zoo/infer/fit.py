@@ -36,11 +36,17 @@ from numpyro.optim import optax_to_numpyro
 from rgp_zoo._fast import CompiledCache, ParamPacking, pack_limit, site_keys
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
-from rgp_zoo.infer.optim import DivergenceError, adam, frozen, learning_rates
+from rgp_zoo.infer.optim import (
+    DivergenceError,
+    adam,
+    frozen,
+    learning_rates,
+    nonfinite,
+    overflow_note,
+)
 from rgp_zoo.models.base import (
     FittedModel,
     as_training_batch,
-    max_data_magnitude,
     train_signature,
 )
 
@@ -97,13 +103,6 @@ def _freeze_mask(params: dict[str, Any], patterns: tuple[str, ...]) -> dict[str,
         m = jnp.asarray(0.0 if frozen(k, patterns) else 1.0)
         out[k] = jax.tree.map(lambda _, m=m: m, v)
     return out
-
-
-def _nonfinite(tree: dict[str, Any]) -> list[str]:
-    return sorted(
-        k for k, v in tree.items()
-        if not all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(v))
-    )
 
 
 def _flat_params(params: dict[str, Any]) -> dict[str, Any]:
@@ -576,13 +575,13 @@ def _diagnose(
             up, opt_state, step_keys[bad], setup.data, schedule[bad], lrs[bad],
             masks[bad], setup.transforms,
         )
-        bad_params = _nonfinite(setup.unpack(up))
+        bad_params = nonfinite(setup.unpack(up))
     except Exception as exc:  # noqa: BLE001 - the divergence is the error to report
         notes.append(
             f"(The failed step could not be fully diagnosed: {type(exc).__name__}: "
             f"{str(exc).splitlines()[0] if str(exc) else ''})"
         )
-    peak = _largest_value(setup.data)
+    peak = overflow_note(setup.data)
     if peak is not None:
         notes.append(peak)
     raise DivergenceError(
@@ -617,25 +616,4 @@ def _bad_terms_and_grads(
     terms, grads = jax.jit(terms_and_grads)(
         uparams, key, setup.data, idx, setup.transforms
     )
-    return _nonfinite(terms), _nonfinite(grads)
-
-
-def _largest_value(data: dict[str, jax.Array]) -> str | None:
-    """A note on an overflowing value in the training data, else ``None``.
-
-    Given when the largest magnitude exceeds :func:`max_data_magnitude` (an
-    outlier the divergence may come from).
-    """
-    peaks = {
-        k: float(jnp.max(jnp.abs(v))) for k, v in data.items()
-        if jnp.issubdtype(v.dtype, jnp.floating) and v.size
-    }
-    if not peaks:
-        return None
-    name = max(peaks, key=peaks.__getitem__)
-    if not peaks[name] > max_data_magnitude():
-        return None
-    return (
-        f"The training data {name!r} holds values up to {peaks[name]:.3g}, whose "
-        "squares overflow: normalise the data or remove the outliers."
-    )
+    return nonfinite(terms), nonfinite(grads)

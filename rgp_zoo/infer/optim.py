@@ -14,7 +14,8 @@ that is constant within each of its stages:
   name contains one of its ``freeze`` substrings;
 * :class:`DivergenceError` is what a trainer raises when the loss becomes NaN or
   inf: the step, the last finite value of the objective, and what went
-  non-finite.
+  non-finite (:func:`nonfinite`; :func:`overflow_note` names a training value
+  whose square overflows).
 
 The trainer is :func:`~rgp_zoo.infer.fit.fit_svi`.
 """
@@ -24,11 +25,21 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import optax
 
 from rgp_zoo.core.config import TrainConfig
+from rgp_zoo.models.base import max_data_magnitude
 
-__all__ = ["DivergenceError", "adam", "frozen", "learning_rates"]
+__all__ = [
+    "DivergenceError",
+    "adam",
+    "frozen",
+    "learning_rates",
+    "nonfinite",
+    "overflow_note",
+]
 
 
 def adam(train_config: TrainConfig) -> optax.GradientTransformation:
@@ -59,53 +70,108 @@ def frozen(name: str, patterns: Iterable[str]) -> bool:
 
 
 class DivergenceError(FloatingPointError):
-    """SVI produced a non-finite loss; the message says when, and what went bad.
+    """Training produced a non-finite loss; the message says when, and what went bad.
+
+    Raised by every trainer (``trainer`` names it in the message): SVI, whose
+    objective is the ELBO and which names the non-finite ELBO terms, and the
+    trainer of an architecture's own loss, whose objective is its
+    log-likelihood.
 
     Attributes:
         step: the first step whose loss was non-finite.
-        last_finite_elbo: the last finite ELBO per observation (NaN if none).
+        last_finite_elbo: the last finite value of the objective per observation
+            (the ELBO for SVI; NaN if none).
         bad_params: parameter names that are non-finite after that step.
-        bad_terms: ELBO terms (site names) that were non-finite at that step.
+        bad_terms: terms of the objective (site names) that were non-finite at
+            that step; ``None`` where the objective has no terms.
         bad_grads: parameter names whose gradient was non-finite at that step.
         learning_rate: the learning rate of that step (``None``: unknown).
         note: what else is known (a diagnosis that could not be completed, the
             largest training value); empty when nothing.
+        trainer: who diverged (``"SVI"``, ``"gru training"``).
+        objective: what :attr:`last_finite_elbo` is (``"ELBO"``,
+            ``"log-likelihood"``).
+        remedy: what else to try besides a smaller learning rate.
     """
 
     def __init__(
         self, step: int, last_finite_elbo: float, bad_params: list[str],
-        bad_terms: list[str], *, bad_grads: list[str] | None = None,
-        learning_rate: float | None = None, note: str = "",
+        bad_terms: list[str] | None, *, bad_grads: list[str] | None = None,
+        learning_rate: float | None = None, note: str = "", trainer: str = "SVI",
+        objective: str = "ELBO",
+        remedy: str = "a larger jitter or a larger initial noise",
     ) -> None:
         self.step, self.last_finite_elbo = step, last_finite_elbo
         self.bad_params, self.bad_terms = bad_params, bad_terms
         self.bad_grads = list(bad_grads or [])
         self.learning_rate, self.note = learning_rate, note
+        self.trainer, self.objective, self.remedy = trainer, objective, remedy
         known = learning_rate is not None
         at = f" (learning rate {learning_rate:g})" if known else ""
         lr_hint = "a smaller learning rate" + (
             f" than {learning_rate:g}" if known else ""
         )
+        terms = "" if bad_terms is None else (
+            f"non-finite {objective} terms: {bad_terms or 'none identified'}; "
+        )
         super().__init__(
-            f"SVI diverged at step {step}{at}: loss became non-finite (last finite "
-            f"ELBO per observation {last_finite_elbo:.6g}); non-finite ELBO terms: "
-            f"{bad_terms or 'none identified'}; non-finite gradients: "
-            f"{self.bad_grads or 'none identified'}; non-finite parameters after the "
-            f"step: {bad_params or 'none'}.{' ' + note if note else ''} Try "
-            f"{lr_hint}, a larger jitter or a larger initial noise."
+            f"{trainer} diverged at step {step}{at}: loss became non-finite (last "
+            f"finite {objective} per observation {last_finite_elbo:.6g}); {terms}"
+            f"non-finite gradients: {self.bad_grads or 'none identified'}; "
+            f"non-finite parameters after the step: {bad_params or 'none'}."
+            f"{' ' + note if note else ''} Try {lr_hint}"
+            f"{', ' + remedy if remedy else ''}."
         )
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         # the default (cls, (message,)) cannot rebuild the keyword attributes
         return _rebuild_divergence, (
             self.step, self.last_finite_elbo, self.bad_params, self.bad_terms,
-            self.bad_grads, self.learning_rate, self.note,
+            self.bad_grads, self.learning_rate, self.note, self.trainer,
+            self.objective, self.remedy,
         )
 
 
 def _rebuild_divergence(
-    step: int, last_finite_elbo: float, bad_params: list[str], bad_terms: list[str],
-    bad_grads: list[str], learning_rate: float | None, note: str,
+    step: int, last_finite_elbo: float, bad_params: list[str],
+    bad_terms: list[str] | None, bad_grads: list[str], learning_rate: float | None,
+    note: str, trainer: str = "SVI", objective: str = "ELBO",
+    remedy: str = "a larger jitter or a larger initial noise",
 ) -> DivergenceError:
     return DivergenceError(step, last_finite_elbo, bad_params, bad_terms,
-                           bad_grads=bad_grads, learning_rate=learning_rate, note=note)
+                           bad_grads=bad_grads, learning_rate=learning_rate, note=note,
+                           trainer=trainer, objective=objective, remedy=remedy)
+
+
+def nonfinite(tree: dict[str, Any]) -> list[str]:
+    """The names (keys of ``tree``) whose values hold a NaN or inf, sorted.
+
+    A value may be a pytree (a flax module's parameters); it counts as non-finite
+    when one of its leaves does.
+    """
+    return sorted(
+        k for k, v in tree.items()
+        if not all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree.leaves(v))
+    )
+
+
+def overflow_note(data: dict[str, Any]) -> str | None:
+    """A note on an overflowing value in the training ``data``, else ``None``.
+
+    Given when the largest magnitude of a floating entry exceeds
+    :func:`~rgp_zoo.models.base.max_data_magnitude` (an outlier the divergence
+    may come from).
+    """
+    peaks = {
+        k: float(jnp.max(jnp.abs(v))) for k, v in data.items()
+        if jnp.issubdtype(v.dtype, jnp.floating) and v.size
+    }
+    if not peaks:
+        return None
+    name = max(peaks, key=peaks.__getitem__)
+    if not peaks[name] > max_data_magnitude():
+        return None
+    return (
+        f"The training data {name!r} holds values up to {peaks[name]:.3g}, whose "
+        "squares overflow: normalise the data or remove the outliers."
+    )
