@@ -17,7 +17,9 @@ that is constant within each of its stages:
   non-finite (:func:`nonfinite`; :func:`overflow_note` names a training value
   whose square overflows).
 
-The trainer is :func:`~rgp_zoo.infer.fit.fit_svi`.
+The trainers are :func:`~rgp_zoo.infer.fit.fit_svi` (SVI architectures) and
+:func:`~rgp_zoo.infer.loss.fit_loss` (architectures that minimise a loss of
+their own: the GRU).
 """
 
 from __future__ import annotations

@@ -2,11 +2,13 @@
 
 The architectures (:mod:`rgp_zoo.models`) declare what is trained — a NumPyro
 ``model``/``guide`` pair with its training data (:class:`SVIArchitecture`), a
+loss of their own with its parameters and units (:class:`LossArchitecture`), a
 closed-form fit (:meth:`Architecture.fit`), or another architecture trained on
 transformed data (:class:`DelegatingArchitecture`) — and never import the
 trainer; this module trains them (:func:`~rgp_zoo.infer.fit.fit_svi` for the
-SVI ones), so the layers point down: ``infer`` imports ``models``, not the
-reverse.
+SVI ones, :func:`~rgp_zoo.infer.loss.fit_loss` for the loss ones, both with the
+optimiser of :mod:`rgp_zoo.infer.optim`), so the layers point down: ``infer``
+imports ``models``, not the reverse.
 
 Every fit goes through the boundary checks of :mod:`rgp_zoo.models.base`: a
 non-empty :class:`~rgp_zoo.data.sequence.SequenceBatch` (a list of sequences is
@@ -21,10 +23,12 @@ from typing import Any
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.infer.fit import fit_svi, initial_param_shapes
+from rgp_zoo.infer.loss import fit_loss
 from rgp_zoo.models.base import (
     Architecture,
     DelegatingArchitecture,
     FittedModel,
+    LossArchitecture,
     SVIArchitecture,
     as_training_batch,
     check_magnitude,
@@ -61,9 +65,11 @@ def fit_model(
         DataValidationError: empty or non-sequence data, or channels too large
             to train on (the message starts with ``<name>.fit``).
         IncompatibleDataError: data the architecture cannot use.
-        DivergenceError: SVI produced a non-finite loss.
+        DivergenceError: the loss became non-finite (SVI, or an architecture's
+            own loss).
     """
-    if not isinstance(arch, SVIArchitecture | DelegatingArchitecture):
+    trained = SVIArchitecture | LossArchitecture | DelegatingArchitecture
+    if not isinstance(arch, trained):
         return arch.fit(data, config, train_config, seed=seed)  # checks its input
     where = f"{arch.name}.fit"
     batch = as_training_batch(data, where)
@@ -72,6 +78,9 @@ def fit_model(
     if isinstance(arch, SVIArchitecture):
         arch.check_data(batch, config)
         fitted = fit_svi(arch, batch, config, train_config, seed=seed)
+    elif isinstance(arch, LossArchitecture):
+        arch.check_data(batch, config)
+        fitted = fit_loss(arch, batch, config, train_config, seed=seed)
     else:
         base, base_batch, base_config = arch.delegate(batch, config)
         fitted = fit_model(base, base_batch, base_config, train_config, seed=seed)

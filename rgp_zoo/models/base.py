@@ -6,10 +6,11 @@ An :class:`Architecture` declares how training sequences become a
 (GP-NARX, latent RGP, GP-SSM, the skeleton GP-NARX) subclass
 :class:`SVIArchitecture`, which declares the NumPyro ``model``/``guide`` pair, the
 training data, and initial parameters; :class:`DelegatingArchitecture` (mixed)
-names another architecture to train on transformed data; closed-form baselines
-implement ``fit`` directly. :func:`~rgp_zoo.infer.training.fit_model` trains all three
-kinds: an architecture never imports the trainer (the layers of
-``docs/architecture.md``).
+names another architecture to train on transformed data; :class:`LossArchitecture`
+(the GRU) declares a loss of its own, its parameters and its training units
+(:class:`LossProblem`); closed-form baselines implement ``fit`` directly.
+:func:`~rgp_zoo.infer.training.fit_model` trains all four kinds: an architecture
+never imports the trainer (the layers of ``docs/architecture.md``).
 
 Configuration is a frozen, keyword-only dataclass per architecture; it travels to
 ``model``/``guide`` as a static keyword argument, never as traced arrays.
@@ -48,6 +49,8 @@ __all__ = [
     "DelegatingArchitecture",
     "FittedModel",
     "IncompatibleDataError",
+    "LossArchitecture",
+    "LossProblem",
     "SVIArchitecture",
     "config_from_dict",
     "EXECUTION_ONLY",
@@ -389,7 +392,8 @@ class Architecture:
 
     Subclasses set ``name``, ``description``, ``Config`` and implement ``predict``
     and either ``fit`` (a closed-form model) or the members of
-    :class:`SVIArchitecture` or :class:`DelegatingArchitecture`; each subclass's own
+    :class:`SVIArchitecture`, :class:`DelegatingArchitecture` or
+    :class:`LossArchitecture`; each subclass's own
     ``fit`` and ``predict`` are wrapped with the boundary checks of the module
     docstring. :func:`~rgp_zoo.infer.training.fit_model` trains any of them.
     """
@@ -483,8 +487,9 @@ class Architecture:
     ) -> FittedModel:
         """Closed-form training on ``train`` (normalised as the protocol requires).
 
-        Architectures trained by SVI or through another architecture do not
-        implement it: :func:`~rgp_zoo.infer.training.fit_model` trains every kind.
+        Architectures trained by SVI, by their own loss or through another
+        architecture do not implement it:
+        :func:`~rgp_zoo.infer.training.fit_model` trains every kind.
         """
         raise NotImplementedError(
             f"architecture {self.name!r} is not fitted in closed form; train it with "
@@ -549,9 +554,11 @@ class SVIArchitecture(Architecture):
         raise NotImplementedError
 
     def batch_axis(self, name: str) -> int | None:
-        """The axis of training-data entry ``name`` that minibatches index (the
-        unit's axis: 0 by default), or ``None`` for an entry every minibatch holds
-        whole (a mask, a layout)."""
+        """The axis of training-data entry ``name`` that minibatches index.
+
+        The unit's axis: 0 by default; ``None`` for an entry every minibatch holds
+        whole (a mask, a layout).
+        """
         return 0
 
     def init_params(
@@ -594,3 +601,59 @@ class DelegatingArchitecture(Architecture):
         """The delegate's SVI problem, on the data and config :meth:`delegate` gives."""
         arch, data, config = self.delegate(data, config)
         return arch.svi_problem(data, config)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LossProblem:
+    """What a :class:`LossArchitecture` gives the trainer to minimise.
+
+    :func:`~rgp_zoo.infer.loss.fit_loss` minimises :attr:`loss` by the optimiser
+    every trainer shares (:mod:`rgp_zoo.infer.optim`: clipped Adam, the stages'
+    learning rates and freeze rule). Step ``i`` draws ``batch_size`` rows of
+    :attr:`units` uniformly with replacement, from the key
+    ``jax.random.fold_in(key, i)`` (every row at every step when ``batch_size``
+    is ``None``), and evaluates :attr:`loss` on them.
+
+    Attributes:
+        params: the initial parameters by name (``"cell/ir/kernel"`` → array):
+            the names a stage's ``freeze`` substrings match, and the keys of the
+            fitted model's :attr:`FittedModel.params`.
+        loss: ``loss(params, rows) -> scalar``, jittable: the mean negative
+            log-likelihood per scored observation of the units ``rows``.
+        units: ``(N_units, ...)``, the training units a minibatch draws rows of
+            (e.g. ``(sequence, start)`` pairs of subsequences).
+        key: the PRNG key the step number is folded into.
+        n_obs: scalar observations of the training data (:attr:`FittedModel.n_obs`).
+        remedy: what to try, besides a smaller learning rate, when training
+            diverges (for :class:`~rgp_zoo.infer.optim.DivergenceError`).
+    """
+
+    params: dict[str, Any]
+    loss: Callable[[dict[str, Any], Any], Any]
+    units: Any
+    key: Any
+    n_obs: int
+    remedy: str = ""
+
+
+class LossArchitecture(Architecture):
+    """An architecture trained by minimising a loss of its own (no NumPyro model).
+
+    A point-estimated model such as the GRU: :meth:`loss_problem` gives its
+    parameters, its loss (a negative log-likelihood per observation) and the
+    units a minibatch draws; :func:`~rgp_zoo.infer.training.fit_model` trains it
+    (by :func:`rgp_zoo.infer.loss.fit_loss`, after ``check_data``) and then calls
+    :meth:`finish_fit`, which adds what prediction needs. The fitted model's
+    training trace, minus the loss per logged step, is a log-likelihood per
+    observation, not an ELBO: it is ``extras["train_loglik_trace"]`` and the
+    ELBO trace is empty.
+    """
+
+    def loss_problem(
+        self, train: SequenceBatch, config: Any, *, seed: int = 0
+    ) -> LossProblem:
+        """The loss, initial parameters and units of a fit to ``train`` (checked).
+
+        ``seed`` draws the initial parameters and :attr:`LossProblem.key`.
+        """
+        raise NotImplementedError

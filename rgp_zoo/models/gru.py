@@ -6,8 +6,12 @@ reads :math:`x_t = [y_{t-1}, u_t]` and a dense head outputs
 (residual, as Martinez et al. 2017; optional) and
 :math:`s_t = s_{\min} + \mathrm{softplus}(\cdot)`. Trained by minimising the
 one-step negative log-likelihood per observation on random subsequences (hidden state
-starts at zero on each; the first ``burn_in`` steps are not scored) with optax Adam
-over the stages of the :class:`~rgp_zoo.core.config.TrainConfig`. Prediction warms
+starts at zero on each; the first ``burn_in`` steps are not scored): the module
+declares that loss (:meth:`GRUBaseline.loss_problem`, a
+:class:`~rgp_zoo.models.base.LossArchitecture`) and
+:func:`rgp_zoo.infer.fit_model <rgp_zoo.infer.training.fit_model>` minimises it with
+the optimiser every trainer shares (Adam over the stages of the
+:class:`~rgp_zoo.core.config.TrainConfig`, :mod:`rgp_zoo.infer.loss`). Prediction warms
 the hidden state up on the seed window (teacher forcing), then feeds each path's own
 sampled outputs back. Parameters are stored flat (``"cell/ir/kernel"`` → array); see
 :func:`flatten_params` / :func:`unflatten_params`. Its training trace is a
@@ -25,8 +29,6 @@ recurrent neural networks*; Cho et al. (2014) for the GRU.
 from __future__ import annotations
 
 import functools
-import math
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -35,7 +37,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
@@ -47,20 +48,20 @@ from rgp_zoo.models._baseline_checks import (
     _n_obs,
     _with_seed,
 )
-from rgp_zoo.models.base import Architecture, ConfigError, FittedModel
+from rgp_zoo.models.base import (
+    ConfigError,
+    FittedModel,
+    LossArchitecture,
+    LossProblem,
+)
 from rgp_zoo.models.rollout import check_seed_window
 
 __all__ = [
     "GRUBaseline",
     "GRUConfig",
-    "GRUDivergenceError",
     "flatten_params",
     "unflatten_params",
 ]
-
-
-class GRUDivergenceError(FloatingPointError):
-    """GRU training produced a non-finite loss (names the step and last finite one)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -241,7 +242,7 @@ def _gru_rollout(
     return ys
 
 
-class GRUBaseline(Architecture):
+class GRUBaseline(LossArchitecture):
     """GRU with a Gaussian head, NLL-trained, rolled out with sampled feedback."""
 
     name: ClassVar[str] = "gru"
@@ -250,30 +251,21 @@ class GRUBaseline(Architecture):
     )
     Config: ClassVar[type] = GRUConfig
 
-    def fit(
-        self,
-        train: SequenceBatch,
-        config: GRUConfig,
-        train_config: TrainConfig,
-        *,
-        seed: int = 0,
-    ) -> FittedModel:
-        """Adam on the one-step NLL over random subsequences.
+    def loss_problem(
+        self, train: SequenceBatch, config: GRUConfig, *, seed: int = 0
+    ) -> LossProblem:
+        """The one-step NLL over random subsequences, and the initial GRU.
 
-        Each step draws ``train_config.batch_size`` subsequences uniformly with
-        replacement (``None``: every subsequence, every step). Stage learning rates
-        follow ``train_config.stages``; a stage's ``freeze`` substrings hold the
-        matching flat parameter names (e.g. ``"head"``) fixed; substrings matching
-        nothing are ignored, so one schedule can serve several architectures.
+        The units are the ``(sequence, start)`` pairs of every subsequence of
+        ``L + 1`` frames (``L`` = ``subsequence_length``, clipped to the shortest
+        sequence − 1); the trainer draws ``train_config.batch_size`` of them per
+        step, uniformly with replacement (``None``: every subsequence, every
+        step). A stage's ``freeze`` substrings match the flat parameter names
+        (e.g. ``"head"``, ``"cell/ir"``).
 
         Raises:
             WindowError: a sequence too short for one subsequence past ``burn_in``.
-            GRUDivergenceError: the loss became non-finite.
         """
-        import optax
-
-        start = time.perf_counter()
-        self.check_data(train, config)
         min_t = int(train.lengths.min())
         length = min(config.subsequence_length, min_t - 1)
         if length <= config.burn_in:
@@ -291,9 +283,6 @@ class GRUBaseline(Architecture):
             dtype=np.int32,
         )  # (N_windows, 2): sequence, start of a window of length L + 1
         y_dev, u_dev = jnp.asarray(y_pad), jnp.asarray(u_pad)
-        index_dev = jnp.asarray(index)
-        n_windows = index.shape[0]
-        batch_size = train_config.batch_size
 
         net = _gru_net(config.hidden_size, d_y, float(config.min_std), config.residual)
         key = jax.random.PRNGKey(seed)
@@ -303,19 +292,6 @@ class GRUBaseline(Architecture):
             jnp.zeros((config.hidden_size,), dtype=y_dev.dtype),
             jnp.zeros((d_y + d_u,), dtype=y_dev.dtype),
         )
-        flat_names = list(flatten_params(variables["params"]))
-
-        boundaries = np.cumsum([s.steps for s in train_config.stages])[:-1].tolist()
-        schedule = optax.join_schedules(
-            [optax.constant_schedule(s.learning_rate) for s in train_config.stages],
-            boundaries,
-        )
-        parts = []
-        if train_config.clip_norm is not None:
-            parts.append(optax.clip_by_global_norm(train_config.clip_norm))
-        parts.append(optax.adam(schedule))
-        tx = optax.chain(*parts)
-        opt_state = tx.init(variables)
         burn_in = config.burn_in
 
         def gather(starts: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -327,69 +303,27 @@ class GRUBaseline(Architecture):
 
             return jax.vmap(one)(starts)
 
-        def loss_fn(vs: Any, rows: jax.Array) -> jax.Array:
+        def loss(params: dict[str, jax.Array], rows: jax.Array) -> jax.Array:
             yw, uw = gather(rows)
+            vs = {"params": unflatten_params(params)}
             return _gru_sequence_nll(net, vs, yw, uw, burn_in)
 
-        @jax.jit
-        def train_step(vs: Any, state: Any, step_key: jax.Array, mask: Any):
-            if batch_size is None:
-                rows = index_dev
-            else:
-                pick = jax.random.randint(step_key, (batch_size,), 0, n_windows)
-                rows = index_dev[pick]
-            loss, grads = jax.value_and_grad(loss_fn)(vs, rows)
-            updates, state = tx.update(grads, state, vs)
-            updates = jax.tree_util.tree_map(lambda g, m: g * m, updates, mask)
-            return optax.apply_updates(vs, updates), state, loss
-
-        trace: list[float] = []
-        compile_seconds = 0.0
-        last_finite = float("nan")
-        step = 0
-        for stage in train_config.stages:
-            frozen = {
-                n: 0.0 if any(f in n for f in stage.freeze) else 1.0 for n in flat_names
-            }
-            mask = {
-                "params": jax.tree_util.tree_map(
-                    lambda v, m: jnp.asarray(m, dtype=v.dtype),
-                    variables["params"],
-                    unflatten_params(frozen),
-                )
-            }
-            for _ in range(stage.steps):
-                t_step = time.perf_counter()
-                variables, opt_state, loss = train_step(
-                    variables, opt_state, jax.random.fold_in(k_batch, step), mask
-                )
-                loss_value = float(loss)
-                if step == 0:
-                    compile_seconds = time.perf_counter() - t_step
-                if not math.isfinite(loss_value):
-                    raise GRUDivergenceError(
-                        f"GRU training loss became {loss_value} at step {step}; last "
-                        f"finite log-likelihood per observation: {last_finite}"
-                    )
-                last_finite = -loss_value
-                if step % train_config.log_every == 0:
-                    trace.append(-loss_value)
-                step += 1
-
-        return FittedModel(
-            architecture=self.name,
-            config=config,
+        return LossProblem(
             params=flatten_params(variables["params"]),
-            elbo_trace=np.zeros(0),
+            loss=loss,
+            units=index,
+            key=k_batch,
             n_obs=_n_obs(train),
-            fit_seconds=time.perf_counter() - start,
-            compile_seconds=compile_seconds,
-            extras={
-                "train_loglik_trace": np.asarray(trace),
-                "d_y": np.asarray(d_y),
-                "d_u": np.asarray(d_u),
-            },
+            remedy="a larger GRUConfig.min_std",
         )
+
+    def finish_fit(
+        self, fitted: FittedModel, train: SequenceBatch, config: GRUConfig
+    ) -> FittedModel:
+        """Record ``D_y`` and ``D_u`` (prediction rebuilds the network from them)."""
+        fitted.extras["d_y"] = np.asarray(train.D_y)
+        fitted.extras["d_u"] = np.asarray(train.D_u)
+        return fitted
 
     def predict(
         self,

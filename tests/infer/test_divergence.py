@@ -158,3 +158,27 @@ def test_train_config_refuses_bad_options(kwargs, match):
 
 def test_training_options_raise_the_models_config_error():
     assert ConfigError is ModelsConfigError and issubclass(ConfigError, ValueError)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_the_gru_diverges_with_the_same_error():
+    # the GRU is trained by rgp_zoo.infer.loss, which raises the DivergenceError of
+    # fit_svi; one outlier whose square overflows: the first minibatch that holds
+    # it diverges (step 7 for seed 0: 2 of the 50 subsequences per step, 11 hold it)
+    gru = get_architecture("gru")
+    y = np.sin(np.arange(60) / 3.0)[:, None]
+    y[45] = 1e200
+    cfg = gru.Config(hidden_size=4, subsequence_length=10, burn_in=2)
+    tc = TrainConfig(stages=(Stage(steps=50, learning_rate=0.01),), batch_size=2)
+    with pytest.raises(DivergenceError, match=r"holds values up to 1e\+200") as err:
+        fit_model(gru, _train(y), cfg, tc, seed=0)
+    exc = err.value
+    assert exc.step == 7 and math.isfinite(exc.last_finite_elbo)
+    assert exc.learning_rate == 0.01 and exc.bad_terms is None
+    assert "head/kernel" in exc.bad_grads and "head/kernel" in exc.bad_params
+    msg = str(exc)
+    assert msg.startswith("gru training diverged at step 7 (learning rate 0.01): ")
+    assert "last finite log-likelihood per observation" in msg
+    assert "ELBO" not in msg and "GRUConfig.min_std" in msg
+    again = pickle.loads(pickle.dumps(exc))
+    assert str(again) == msg and again.bad_terms is None

@@ -11,6 +11,7 @@ from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.toy import sine, toy_control
 from rgp_zoo.data.windows import narx_dataset, narx_windows
+from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.metrics import score_prediction
 from rgp_zoo.models.base import ConfigError, IncompatibleDataError
@@ -392,7 +393,7 @@ _GRU_TRAIN = TrainConfig(
 def sine_gru():
     train, test = sine(0)
     arch = GRUBaseline()
-    fitted = arch.fit(train, GRUConfig(hidden_size=16), _GRU_TRAIN, seed=0)
+    fitted = fit_model(arch, train, GRUConfig(hidden_size=16), _GRU_TRAIN, seed=0)
     return arch, fitted, test[0]
 
 
@@ -437,6 +438,9 @@ def test_gru_window_errors(sine_gru):
         arch.predict(fitted, seq, seed_length=250)
     short = SequenceBatch([Sequence(np.zeros((5, 1)))])
     with pytest.raises(WindowError, match=r"do not reach past burn_in=5"):
+        fit_model(arch, short, GRUConfig(hidden_size=4), _GRU_TRAIN)
+    # the trainer trains it (rgp_zoo.infer.loss); the model has no fit of its own
+    with pytest.raises(NotImplementedError, match=r"rgp_zoo.infer.fit_model"):
         arch.fit(short, GRUConfig(hidden_size=4), _GRU_TRAIN)
 
 
@@ -446,8 +450,8 @@ def test_gru_with_controls_is_deterministic():
     arch = GRUBaseline()
     cfg = GRUConfig(hidden_size=8, subsequence_length=20, burn_in=2)
     tc = TrainConfig(stages=(Stage(steps=30, learning_rate=0.01),), batch_size=8)
-    f1 = arch.fit(train, cfg, tc, seed=4)
-    f2 = arch.fit(train, cfg, tc, seed=4)
+    f1 = fit_model(arch, train, cfg, tc, seed=4)
+    f2 = fit_model(arch, train, cfg, tc, seed=4)
     assert f1.params.keys() == f2.params.keys()
     for k in f1.params:
         np.testing.assert_array_equal(f1.params[k], f2.params[k])
