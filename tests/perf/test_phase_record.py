@@ -4,15 +4,8 @@ that the page counts the runs that met each target correctly."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-
-perf_svi = pytest.importorskip("perf_svi")
-perf_doc = pytest.importorskip("perf_doc")
+from perf.page import render as perf_doc
+from perf import store as perf_svi
 
 LATENT = ("gp_narx (B = 500 windows)", *perf_doc._JUDGED, "latent_rgp 4.2a (window)")
 

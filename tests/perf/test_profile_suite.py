@@ -3,16 +3,13 @@ plateau rule that measures how much a convergence rule could save."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
+import profile_suite
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-profile_suite = pytest.importorskip("profile_suite")
 
 
 def test_plateau_rule_stops_at_the_first_flat_window() -> None:

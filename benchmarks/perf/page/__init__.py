@@ -1,0 +1,1 @@
+"""``docs/performance.md``: its sections, rendered from the results."""

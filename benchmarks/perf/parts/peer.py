@@ -1,0 +1,203 @@
+"""The ``peer`` part: GPJax's SVGP against the plain step (``pip install .[peer]``).
+
+Same data, M, B, optimiser (clip + Adam) and float64 as the plain-JAX baseline:
+GPJax's ``WhitenedVariationalGaussian`` SVGP with an ARD RBF kernel, Gaussian
+likelihood and its own ``elbo`` objective, stepped with ``eqx.filter_value_and_grad``
+as ``gpjax.fit`` does. One output, and 62 outputs sharing Z and the kernel (GPJax
+has no independent-multi-output SVGP, so its single-output ELBO is vmapped over
+the outputs' q(u) and noise, kernel and Z shared). Before timing, both ELBOs are
+evaluated at identical parameters on the same batch; GPJax adds its jitter to the
+diagonal of ``K_xx`` in q(f) (rgp_zoo only to ``K_zz``), which shifts its ELBO by a
+known constant that the check removes. In the vmapped construction GPJax steps the
+per-output q(u) and noise in their constrained form (its parameter wrappers do not
+vmap), so the ELBO after the timed steps is reported, not compared.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from functools import partial
+
+from perf.plain_step import make_plain_step, plain_loss, plain_tx
+from perf.problems import synthetic_windows
+
+
+def _gpjax_problem(X, Y, Z, ls, var, noise, m, L, jitter):  # noqa: ANN001, ANN202
+    import gpjax as gpx
+    import jax.numpy as jnp
+
+    kernel = gpx.kernels.RBF(lengthscale=jnp.asarray(ls), variance=jnp.asarray(var))
+    # GPJax's jitter is absolute; rgp_zoo's is relative to mean(diag K_zz) = var
+    prior = gpx.gps.Prior(
+        mean_function=gpx.mean_functions.Zero(), kernel=kernel, jitter=jitter * var
+    )
+    lik = gpx.likelihoods.Gaussian(obs_stddev=jnp.sqrt(jnp.asarray(noise)))
+    q = gpx.variational_families.WhitenedVariationalGaussian(
+        prior * lik,
+        jnp.asarray(Z),
+        variational_mean=jnp.asarray(m)[:, None],
+        variational_root_covariance=jnp.asarray(L),
+    )
+    return q
+
+
+def _multi_elbo(q, stds, means, roots, batch_X, batch_Y, n_total):  # noqa: ANN001, ANN202
+    """Σ_p GPJax elbo with per-output q(u) and noise, shared kernel and Z."""
+    import equinox as eqx
+    import gpjax as gpx
+    import jax
+
+    def one(std, mean, root, y):  # noqa: ANN001, ANN202
+        qp = eqx.tree_at(
+            lambda t: (
+                t.model.likelihood.obs_stddev,
+                t.variational_mean,
+                t.variational_root_covariance,
+            ),
+            q,
+            (std, mean, root),
+        )
+        return gpx.objectives.elbo(
+            qp, gpx.Dataset(X=batch_X, y=y[:, None], n_total=n_total)
+        )
+
+    return jax.numpy.sum(jax.vmap(one)(stds, means, roots, batch_Y.T))
+
+
+def work_peer(task: dict) -> dict:
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    jax.config.update("jax_enable_x64", True)
+    import gpjax as gpx
+
+    reps = task.get("reps", 8)
+    N, D, M, B = 5000, 1240, 100, 1024
+    out = {"gpjax": gpx.__version__, "rows": []}
+
+    def one(P: int) -> dict:
+        X, Y = synthetic_windows(N, D, P, np.float64)
+        rng = np.random.default_rng(0)
+        Z = X[rng.choice(N, M, replace=False)]
+        ls = np.full(D, np.sqrt(D))
+        var, jitter = 1.0, 1e-6
+        noise = np.full(P, 0.05)
+        m = 0.3 * rng.standard_normal((P, M))
+        L = np.tril(0.02 * rng.standard_normal((P, M, M)), -1) + 0.5 * np.eye(M)
+        Xd, Yd = jnp.asarray(X), jnp.asarray(Y)
+        idx = [rng.permutation(N)[:B].astype(np.int32) for _ in range(4)]
+        row = {"outputs": P, "n": N, "d_in": D, "m": M, "b": B}
+        # ---- ELBO agreement at identical parameters
+        q = _gpjax_problem(X, Y[:, 0], Z, ls, var, noise[0], m[0], L[0], jitter)
+        Xb, Yb = Xd[idx[0]], Yd[idx[0]]
+        stds = jnp.sqrt(jnp.asarray(noise))
+        theirs = float(
+            _multi_elbo(q, stds, jnp.asarray(m)[:, :, None], jnp.asarray(L), Xb, Yb, N)
+        )
+        d = np.diagonal(L, axis1=-2, axis2=-1)
+        raw = np.tril(L, -1) + (d + np.log(-np.expm1(-d)))[..., None] * np.eye(M)
+        pp = {
+            "log_ls": jnp.log(jnp.asarray(ls)),
+            "log_var": jnp.log(jnp.asarray(var)),
+            "log_noise": jnp.log(jnp.asarray(noise)),
+            "Z": jnp.asarray(Z),
+            "q_loc": jnp.asarray(m),
+            "q_tril_raw": jnp.asarray(raw),
+        }
+        ours = -float(
+            partial(
+                plain_loss,
+                n_total=N,
+                estimator="analytic",
+                min_noise=0.0,
+                jitter=jitter,
+            )(pp, None, Xb, Yb)
+        )
+        row["elbo_gpjax"], row["elbo_plain"] = theirs, ours
+        row["elbo_rel_diff_raw"] = abs(theirs - ours) / abs(ours)
+        # GPJax adds its jitter to the diagonal of K_xx in q(f): the expected
+        # log-likelihood then carries −(N/B)·Σ_p B·jitter/(2σ_p²) more
+        offset = N / B * np.sum(B * jitter * var / (2.0 * noise))
+        row["elbo_rel_diff"] = abs(theirs - (ours - offset)) / abs(ours)
+        # ---- timing: GPJax step vs the plain step, interleaved
+        tx = plain_tx()
+        params = (q, stds, jnp.asarray(m)[:, :, None], jnp.asarray(L))
+
+        def neg(params, bx, by):  # noqa: ANN001, ANN202
+            q_, s_, m_, r_ = params
+            return -_multi_elbo(q_, s_, m_, r_, bx, by, N)
+
+        arrays = eqx.filter(params, eqx.is_inexact_array)
+
+        @eqx.filter_jit
+        def g_step(params, opt_state, X, Y, ix, lr):  # noqa: ANN001, ANN202
+            bx, by = X[ix], Y[ix]
+            loss, grads = eqx.filter_value_and_grad(neg)(params, bx, by)
+            upd, opt_state = tx.update(
+                grads, opt_state, eqx.filter(params, eqx.is_inexact_array)
+            )
+            upd = jax.tree.map(lambda u: -lr * u, upd)
+            return eqx.apply_updates(params, upd), opt_state, loss
+
+        gst = {"p": params, "o": tx.init(arrays), "i": 0}
+        plain = make_plain_step("analytic", N, 0.0, jitter, tx)
+        pst = {"p": pp, "o": tx.init(pp)}
+        key = np.asarray(jax.random.PRNGKey(0))
+
+        def run_g():
+            i = gst["i"] = gst["i"] + 1
+            gst["p"], gst["o"], loss = g_step(
+                gst["p"], gst["o"], Xd, Yd, idx[i % 4], 0.01
+            )
+            loss.block_until_ready()
+
+        def run_p():
+            i = gst["i"]
+            pst["p"], pst["o"], loss = plain(
+                pst["p"], pst["o"], key, Xd, Yd, idx[i % 4], 0.01
+            )
+            loss.block_until_ready()
+
+        t0 = time.perf_counter()
+        try:
+            run_g()
+        except Exception as e:  # noqa: BLE001 - report, do not crash the run
+            row["error"] = f"{type(e).__name__}: {str(e)[:300]}"
+            return row
+        row["gpjax_first_call_s"] = time.perf_counter() - t0
+        run_p()
+        tg, tp = [], []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            run_g()
+            tg.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            run_p()
+            tp.append(time.perf_counter() - t0)
+        row["gpjax_ms"] = 1e3 * statistics.median(tg)
+        row["plain_ms"] = 1e3 * statistics.median(tp)
+        row["ratio"] = statistics.median(a / b for a, b in zip(tg, tp, strict=True))
+        row["final_elbo_per_obs_gpjax"] = -float(neg(gst["p"], Xb, Yb)) / (B * P)
+        row["final_elbo_per_obs_plain"] = -float(
+            partial(
+                plain_loss,
+                n_total=N,
+                estimator="analytic",
+                min_noise=0.0,
+                jitter=jitter,
+            )(pst["p"], None, Xb, Yb)
+        ) / (B * P)
+        return row
+        print(
+            f"  peer P={P}: gpjax {row['gpjax_ms']:.0f} ms, plain "
+            f"{row['plain_ms']:.1f} ms",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    out["rows"] = [one(P) for P in (1, 62)]
+    return out
