@@ -84,3 +84,8 @@ def gemm_rate() -> float | None:
     """Median f64 GFLOP/s of a 1024^3 product now (a :func:`work_ceiling` worker)."""
     r = run_worker("ceiling", {"precision": "f64"}, 300).get("result")
     return r["1024^3"]["median_gflops"] if isinstance(r, dict) else None
+
+
+def failure_line(part: str, record: dict) -> str:
+    """The console line of a worker run that did not succeed (its stderr's tail)."""
+    return f"\n{part}: {record['status']}: {record.get('stderr_tail', '')[-800:]}"

@@ -1,8 +1,15 @@
-"""The results file's record of runs: the headline numbers every run keeps."""
+"""The results file (``benchmarks/results/perf_svi.json``): read, merge, write.
+
+A run's report replaces the file, or with ``--update`` only the parts it
+re-measured do (:func:`merge_update`); either way the file keeps every run's
+headline numbers in its ``history`` (:func:`phase_record`).
+"""
 
 from __future__ import annotations
 
+import json
 import time
+from pathlib import Path
 
 from perf.settings import MOCAP
 
@@ -37,3 +44,49 @@ def phase_record(
         rec["rollout"] = {"median_s": report["rollout"]["median_s"],
                           "best_s": report["rollout"]["best_s"]}
     return rec
+
+
+def read_results(path: Path) -> dict:
+    """The report in the results file at ``path`` (``{}`` when there is none)."""
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def write_results(report: dict, path: Path) -> None:
+    """Write ``report`` as the results file at ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=1, default=str))
+
+
+def merge_update(
+    previous: dict, report: dict, measured: set[str], gemm: float | None, commit: str
+) -> dict:
+    """``previous`` with the ``measured`` parts of ``report`` (``--update``).
+
+    Re-measure only the named parts and keep the rest of the committed results;
+    ``updated`` keeps one entry per re-measured part: the latest command that
+    measured it, with its load, its GEMM rate ``gemm`` and ``commit``.
+    ``previous`` is changed in place and returned.
+    """
+    old_report = previous
+    old_report["history"] = report["history"]
+    for part in measured:
+        if part in report:
+            old_report[part] = report[part]
+    updates = old_report.get("updated") or []
+    updates = [updates] if isinstance(updates, dict) else updates
+    entry = {
+        "parts": sorted(measured),
+        "command": report["command"],
+        "load_start": report["load_start"],
+        "load_end": report["load_end"],
+        # the shared machines' speed drifts by up to 2x over days: the GEMM
+        # rate of this run, to set against the ceiling table's
+        "gemm_f64_1024": gemm,
+        "commit": commit,
+    }
+    for up in updates:
+        up["parts"] = [x for x in up["parts"] if x not in measured]
+    old_report["updated"] = [up for up in updates if up["parts"]] + [entry]
+    if "plots" in report:
+        old_report["plots"] = report["plots"]
+    return old_report

@@ -6,9 +6,11 @@ import os
 import statistics
 
 from perf.environment import load_average
+from perf.options import RunOptions
 from perf.problems import step_config
 from perf.runner import run_steps_worker
 from perf.settings import MOCAP
+from perf.tables import allocator_table
 
 ALLOCATOR_ROUNDS = 2
 
@@ -67,3 +69,10 @@ def allocator_comparison(reps: int) -> dict:
                      "speedup": d / t})
     return {"rows": rows, "rounds": ALLOCATOR_ROUNDS, "load": load_average(),
             "tuned_env": TUNED_MALLOC_ENV}
+
+
+def measure_allocator(report: dict, opts: RunOptions) -> None:
+    """Run :func:`allocator_comparison` into ``report`` and print its table."""
+    report["allocator"] = allocator_comparison(min(opts.reps, 10))
+    print("\nallocator (mocap-size steps, one subprocess per run, alternated):")
+    print(allocator_table(report["allocator"]))

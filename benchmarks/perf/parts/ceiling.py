@@ -6,6 +6,8 @@ import statistics
 from functools import partial
 
 from perf.environment import set_precision
+from perf.options import RunOptions
+from perf.runner import run_worker
 from perf.timing import blocking, time_calls
 
 
@@ -32,3 +34,18 @@ def work_ceiling(task: dict) -> dict:
             "best_gflops": 2 * m * k * n / min(ts) / 1e9,
         }
     return out
+
+
+def measure_ceiling(report: dict, opts: RunOptions) -> None:
+    """Run the ceiling workers (both precisions) into ``report`` and print them."""
+    report["ceiling"] = {}
+    for prec in ("f64", "f32"):
+        r = run_worker("ceiling", {"precision": prec}, 300)
+        report["ceiling"][prec] = r.get("result", r)
+    print("\nmatmul ceiling (GFLOP/s, median / best of 40):")
+    for prec, r in report["ceiling"].items():
+        for shape, v in r.items():
+            print(
+                f"  {prec} {shape}: {v['median_gflops']:.1f} / "
+                f"{v['best_gflops']:.1f}"
+            )

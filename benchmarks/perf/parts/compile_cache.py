@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from perf.environment import set_precision
+from perf.options import RunOptions
 from perf.runner import run_worker
+from perf.tables import compile_cache_table
 
 CACHE_ROWS = ("gp_narx (B = 500 windows)", "latent_rgp 4.2a (gru)", "gp_ssm D_x=64")
 
@@ -38,3 +40,11 @@ def compile_cache_comparison() -> dict:
     return {"status": "ok", "rows": [
         {"label": k, "cold_s": cold[k], "warm_s": warm[k]} for k in CACHE_ROWS
     ]}
+
+
+def measure_compile_cache(report: dict, opts: RunOptions) -> None:
+    """Run :func:`compile_cache_comparison` into ``report`` and print its table."""
+    report["compile_cache"] = compile_cache_comparison()
+    if report["compile_cache"]["status"] == "ok":
+        print("\ncompile cache (fresh processes, first step incl. compile):")
+        print(compile_cache_table(report["compile_cache"]))

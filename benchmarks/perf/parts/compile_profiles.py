@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from perf.environment import set_precision
+from perf.options import RunOptions
 from perf.problems import narx_config, synthetic_windows
+from perf.runner import failure_line, run_worker
 from perf.settings import MOCAP, N_WINDOWS, P_OUT
+from perf.tables import compile_profiles_table
 from rgp_zoo.runtime import COMPILE_PROFILES
 
 PROFILE_ROWS = (
@@ -84,3 +87,15 @@ def work_compile_profiles(task: dict) -> dict:
         rows.append({"label": label, "profiles": res})
         del runs
     return {"rows": rows, "profiles": {k: list(v) for k, v in COMPILE_PROFILES.items()}}
+
+
+def measure_compile_profiles(report: dict, opts: RunOptions) -> None:
+    """Run the compile-profiles worker into ``report`` and print its table."""
+    # the profiles' options are passed to each compile: XLA_FLAGS must not add to them
+    r = run_worker("compile_profiles", {}, 900, dict(opts.env, XLA_FLAGS=""))
+    report["compile_profiles"] = r.get("result", r)
+    if r["status"] == "ok":
+        print("\ncompile profiles (XLA compile and step, same process), float64:\n"
+              + compile_profiles_table(report["compile_profiles"]))
+    else:
+        print(failure_line("compile_profiles", r))

@@ -5,7 +5,9 @@ from __future__ import annotations
 import time
 
 from perf.environment import set_precision
+from perf.options import RunOptions
 from perf.problems import narx_config
+from perf.runner import run_worker
 from perf.timing import CompileCounter
 
 
@@ -70,3 +72,19 @@ def work_compiles(task: dict) -> dict:
         "first_fit_compile_s": first.compile_seconds,
         "cache": step_cache_info(),
     }
+
+
+def measure_compiles(report: dict, opts: RunOptions) -> None:
+    """Run the compile-count worker into ``report`` and print its counts."""
+    r = run_worker("compiles", {}, 300, opts.env)
+    report["compiles"] = r.get("result", r)
+    c = report["compiles"]
+    if r["status"] == "ok":
+        print(
+            f"\ncompilations: first fit ({c['steps_per_fit']} steps, "
+            f"{c['epochs_per_fit']} epochs, {c['stages']} stages) "
+            f"{c['compiles_first_fit']}; two more fits (new seeds, new data "
+            f"values, same shapes) {c['compiles_two_more_fits']}; fit time "
+            f"{c['first_fit_s']:.2f} s first, {c['repeat_fit_s']:.2f} s again; "
+            f"step cache {c['cache']}"
+        )

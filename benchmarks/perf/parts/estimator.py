@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from perf.environment import set_precision
+from perf.options import RunOptions
+from perf.runner import run_worker
 
 
 def work_estimator(task: dict) -> dict:
@@ -39,3 +41,18 @@ def work_estimator(task: dict) -> dict:
             )
         out[f"{est}, {steps} steps"] = rows
     return out
+
+
+def measure_estimator(report: dict, opts: RunOptions) -> None:
+    """Run the estimator worker (4 seeds) into ``report`` and print its scores."""
+    r = run_worker("estimator", {"seeds": 4}, 400, opts.env)
+    report["estimator"] = r.get("result", r)
+    if r["status"] == "ok":
+        print("\nestimator at equal steps (thesis sine, M=20, 600 Adam steps):")
+        for est, rows in report["estimator"].items():
+            print(
+                f"  {est}: ELBO/obs "
+                + ", ".join(f"{x['elbo_per_obs']:.2f}" for x in rows)
+                + "; MSE "
+                + ", ".join(f"{x['mse']:.4f}" for x in rows)
+            )

@@ -15,13 +15,17 @@ vmap), so the ELBO after the timed steps is reported, not compared.
 
 from __future__ import annotations
 
+import importlib.util
 import statistics
 import sys
 import time
 from functools import partial
 
+from perf.options import RunOptions
 from perf.plain_step import make_plain_step, plain_loss, plain_tx
 from perf.problems import synthetic_windows
+from perf.runner import failure_line, run_worker
+from perf.tables import peer_table
 
 
 def _gpjax_problem(X, Y, Z, ls, var, noise, m, L, jitter):  # noqa: ANN001, ANN202
@@ -201,3 +205,28 @@ def work_peer(task: dict) -> dict:
 
     out["rows"] = [one(P) for P in (1, 62)]
     return out
+
+
+def gpjax_installed() -> bool:
+    """Whether ``gpjax`` can be imported (the ``peer`` extra)."""
+    try:
+        return importlib.util.find_spec("gpjax") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def measure_peer(report: dict, opts: RunOptions) -> None:
+    """Run the GPJax worker into ``report`` when GPJax is installed; print its table."""
+    if not gpjax_installed():
+        report["peer"] = {
+            "status": "skipped",
+            "reason": "gpjax is not installed (pip install .[peer])",
+        }
+        print("\npeer: skipped - gpjax is not installed (pip install '.[peer]')")
+        return
+    r = run_worker("peer", {"reps": 5 if opts.mode == "quick" else 8}, 600, opts.env)
+    report["peer"] = r
+    if r["status"] == "ok":
+        print("\n" + peer_table(r["result"]))
+    else:
+        print(failure_line("peer", r))

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from perf.environment import set_precision
+from perf.options import RunOptions
+from perf.runner import run_worker
 
 
 def work_precision(task: dict) -> dict:
@@ -61,3 +63,28 @@ def work_precision(task: dict) -> dict:
         out.append(row)
     jax.clear_caches()
     return {"rows": out}
+
+
+def precision_sentence(rows: list[dict]) -> str:
+    """The page's sentence on :func:`work_precision`'s rows."""
+    return (
+        "Collapse-to-exact (Z = X, q = exact posterior) relative error of "
+        "the ELBO against the exact log marginal likelihood, kernel "
+        "matrices built in float64 vs float32 (then cast; Cholesky, "
+        "conditional and ELBO in float64): "
+        + "; ".join(
+            f"N={x['n']}, D={x['d']}: {x['float64']:.1e} vs "
+            f"{x['float32 kernel']:.1e}"
+            for x in rows
+        )
+        + "."
+    )
+
+
+def measure_precision(report: dict, opts: RunOptions) -> None:
+    """Run the precision worker; ``report`` keeps (and the console shows) its text."""
+    r = run_worker("precision", {}, 120, opts.env)
+    if r["status"] == "ok":
+        txt = precision_sentence(r["result"]["rows"])
+        report["precision"] = txt
+        print("\n" + txt)

@@ -6,7 +6,9 @@ import statistics
 import time
 
 from perf.environment import load_average, set_precision
+from perf.options import RunOptions
 from perf.problems import narx_config, synthetic_windows
+from perf.runner import run_worker
 from perf.settings import P_OUT
 from perf.timing import CompileCounter, timed
 
@@ -77,3 +79,21 @@ def work_rollout(task: dict) -> dict:
         "recompiles_repeated_horizons": repeat_recompiles,
         "load": load_average(),
     }
+
+
+def measure_rollout(report: dict, opts: RunOptions) -> None:
+    """Run the rollout worker into ``report`` and print its times and compiles."""
+    r = run_worker("rollout", {}, 300, opts.env)
+    report["rollout"] = r.get("result", r)
+    ro = report["rollout"]
+    if r["status"] == "ok":
+        print(
+            f"\nrollout S={ro['paths']} T={ro['horizon']} D={ro['d']} "
+            f"L={ro['lags']} M={ro['m']}: median {ro['median_s']:.3f} s after "
+            "compile (best "
+            f"{ro['best_s']:.3f}), compile {ro['compile_s']:.2f} s; compilations: "
+            f"first call {ro['compiles_first_call']}, new seeds "
+            f"{ro['recompiles_new_seeds']}, a new horizon "
+            f"{ro['compiles_new_horizon']}, repeated horizons "
+            f"{ro['recompiles_repeated_horizons']}"
+        )

@@ -6,7 +6,10 @@ import statistics
 import sys
 
 from perf.environment import load_average, set_precision
+from perf.options import RunOptions
+from perf.plots import plot_scaling
 from perf.problems import narx_config, synthetic_windows
+from perf.runner import run_worker
 from perf.settings import N_WINDOWS, P_OUT
 from perf.timing import timed
 
@@ -90,3 +93,26 @@ def work_scaling(task: dict) -> dict:
             )
     out["load_end"] = load_average()
     return out
+
+
+def measure_scaling(report: dict, opts: RunOptions) -> None:
+    """Run the scaling worker into ``report``; unless ``--no-write``, plot and print."""
+    task = {"ns": [1000, 3000, 10000, 30000, 100000], "ms": [25, 50, 100, 200, 400]}
+    r = run_worker("scaling", task, 600, opts.env)
+    report["scaling"] = r.get("result", r)
+    if r["status"] == "ok" and not opts.no_write:
+        report["plots"] = plot_scaling(report["scaling"])
+        print(
+            "\nscaling: "
+            + ", ".join(
+                f"N={x['n']}: {x['epoch_ms']:.0f} ms/epoch"
+                for x in report["scaling"]["vs_n"]
+            )
+        )
+        print(
+            "         "
+            + ", ".join(
+                f"M={x['m']} {x['estimator']}: {x['epoch_ms']:.0f}"
+                for x in report["scaling"]["vs_m"]
+            )
+        )

@@ -7,9 +7,12 @@ import sys
 import time
 
 from perf.environment import load_average, set_precision
+from perf.options import RunOptions
 from perf.plain_step import make_plain_step, plain_loss, plain_params_from, plain_tx
-from perf.problems import floor_flops, narx_config, synthetic_windows
+from perf.problems import floor_flops, narx_config, step_grid, synthetic_windows
+from perf.runner import run_worker
 from perf.settings import N_WINDOWS, P_OUT
+from perf.tables import step_table
 from perf.timing import CompileCounter, time_calls
 
 
@@ -158,3 +161,25 @@ def elbo_check(setup, params, config, arch, X, Y, b, est) -> dict:  # noqa: ANN0
         "plain": theirs,
         "rel_diff": abs(ours - theirs) / abs(theirs),
     }
+
+
+def measure_steps(report: dict, opts: RunOptions) -> None:
+    """Run the step workers (one per precision) and print the step table.
+
+    The table needs this run's ``ceiling`` in ``report``.
+    """
+    grid = step_grid(opts.mode)
+    report["steps"] = []
+    for prec in ("f64", "f32"):
+        cfgs = [c for c in grid if c["precision"] == prec]
+        task = {"precision": prec, "configs": cfgs, "reps": opts.reps}
+        r = run_worker("steps", task, 600)
+        if r["status"] != "ok":
+            print(f"step worker {prec} {r['status']}: {r.get('stderr_tail', '')}")
+            continue
+        report["steps"] += r["result"]
+    print(
+        "\nSVI step (GP-NARX, N = 5000 windows, D_out = 62; load "
+        f"{load_average()}; threads {report['threads']}):"
+    )
+    print(step_table(report["steps"], report["ceiling"]))
