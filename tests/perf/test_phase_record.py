@@ -4,10 +4,11 @@ that the page counts the runs that met each target correctly."""
 
 from __future__ import annotations
 
-from perf.page import render as perf_doc
 from perf import store as perf_svi
+from perf.page.history import history_section
+from perf.page.latent import JUDGED
 
-LATENT = ("gp_narx (B = 500 windows)", *perf_doc._JUDGED, "latent_rgp 4.2a (window)")
+LATENT = ("gp_narx (B = 500 windows)", *JUDGED, "latent_rgp 4.2a (window)")
 
 
 def _report(x_judged: float, compile_s: float, f64_ms: float, f32_ms: float,
@@ -47,7 +48,7 @@ def test_history_section_counts_the_runs_that_met_each_target():
             ((1.5, 4.5, 0.0, 0.0, 0.0), {"latent"})]
     history = [perf_svi.phase_record(_report(*nums), parts, (70.0, 50.0), f"c{i}")
                for i, (nums, parts) in enumerate(runs)]
-    text = "\n".join(perf_doc._history_section({"history": history}))
+    text = "\n".join(history_section({"history": history}))
     assert ("latent ≤ 2x NARX (the judged rows) in 2 of 3 runs, first-step compile "
             "≤ 5 s in 2 of 3; mocap f64 ≤ 30 ms in 1 of 2, f32 ≤ 15 ms in 1 of 2; "
             "rollout ≤ 0.5 s in 1 of 2.") in text
@@ -55,4 +56,4 @@ def test_history_section_counts_the_runs_that_met_each_target():
     row = next(line for line in text.splitlines() if "| c0 " in line)
     assert "1.50 / 1.90 / 1.50 / 1.50 / 9.00" in row  # judged rows, then the window
     assert "28.0 (27.0)" in row and "0.300 (0.150)" in row
-    assert perf_doc._history_section({}) == []
+    assert history_section({}) == []
