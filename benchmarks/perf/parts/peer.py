@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib.util
 import statistics
-import sys
 import time
 from functools import partial
 
@@ -70,141 +69,176 @@ def _multi_elbo(q, stds, means, roots, batch_X, batch_Y, n_total):  # noqa: ANN0
     return jax.numpy.sum(jax.vmap(one)(stds, means, roots, batch_Y.T))
 
 
+#: the peer problem (float64): windows, input width, inducing points, batch
+N, D, M, B = 5000, 1240, 100, 1024
+#: the kernel variance and the jitter (relative to it) of both steps
+VAR, JITTER = 1.0, 1e-6
+
+
 def work_peer(task: dict) -> dict:
-    import equinox as eqx
+    """GPJax's step against the plain step, one output and 62 (module docstring)."""
     import jax
-    import jax.numpy as jnp
-    import numpy as np
 
     jax.config.update("jax_enable_x64", True)
     import gpjax as gpx
 
     reps = task.get("reps", 8)
-    N, D, M, B = 5000, 1240, 100, 1024
     out = {"gpjax": gpx.__version__, "rows": []}
-
-    def one(P: int) -> dict:
-        X, Y = synthetic_windows(N, D, P, np.float64)
-        rng = np.random.default_rng(0)
-        Z = X[rng.choice(N, M, replace=False)]
-        ls = np.full(D, np.sqrt(D))
-        var, jitter = 1.0, 1e-6
-        noise = np.full(P, 0.05)
-        m = 0.3 * rng.standard_normal((P, M))
-        L = np.tril(0.02 * rng.standard_normal((P, M, M)), -1) + 0.5 * np.eye(M)
-        Xd, Yd = jnp.asarray(X), jnp.asarray(Y)
-        idx = [rng.permutation(N)[:B].astype(np.int32) for _ in range(4)]
-        row = {"outputs": P, "n": N, "d_in": D, "m": M, "b": B}
-        # ---- ELBO agreement at identical parameters
-        q = _gpjax_problem(X, Y[:, 0], Z, ls, var, noise[0], m[0], L[0], jitter)
-        Xb, Yb = Xd[idx[0]], Yd[idx[0]]
-        stds = jnp.sqrt(jnp.asarray(noise))
-        theirs = float(
-            _multi_elbo(q, stds, jnp.asarray(m)[:, :, None], jnp.asarray(L), Xb, Yb, N)
-        )
-        d = np.diagonal(L, axis1=-2, axis2=-1)
-        raw = np.tril(L, -1) + (d + np.log(-np.expm1(-d)))[..., None] * np.eye(M)
-        pp = {
-            "log_ls": jnp.log(jnp.asarray(ls)),
-            "log_var": jnp.log(jnp.asarray(var)),
-            "log_noise": jnp.log(jnp.asarray(noise)),
-            "Z": jnp.asarray(Z),
-            "q_loc": jnp.asarray(m),
-            "q_tril_raw": jnp.asarray(raw),
-        }
-        ours = -float(
-            partial(
-                plain_loss,
-                n_total=N,
-                estimator="analytic",
-                min_noise=0.0,
-                jitter=jitter,
-            )(pp, None, Xb, Yb)
-        )
-        row["elbo_gpjax"], row["elbo_plain"] = theirs, ours
-        row["elbo_rel_diff_raw"] = abs(theirs - ours) / abs(ours)
-        # GPJax adds its jitter to the diagonal of K_xx in q(f): the expected
-        # log-likelihood then carries −(N/B)·Σ_p B·jitter/(2σ_p²) more
-        offset = N / B * np.sum(B * jitter * var / (2.0 * noise))
-        row["elbo_rel_diff"] = abs(theirs - (ours - offset)) / abs(ours)
-        # ---- timing: GPJax step vs the plain step, interleaved
-        tx = plain_tx()
-        params = (q, stds, jnp.asarray(m)[:, :, None], jnp.asarray(L))
-
-        def neg(params, bx, by):  # noqa: ANN001, ANN202
-            q_, s_, m_, r_ = params
-            return -_multi_elbo(q_, s_, m_, r_, bx, by, N)
-
-        arrays = eqx.filter(params, eqx.is_inexact_array)
-
-        @eqx.filter_jit
-        def g_step(params, opt_state, X, Y, ix, lr):  # noqa: ANN001, ANN202
-            bx, by = X[ix], Y[ix]
-            loss, grads = eqx.filter_value_and_grad(neg)(params, bx, by)
-            upd, opt_state = tx.update(
-                grads, opt_state, eqx.filter(params, eqx.is_inexact_array)
-            )
-            upd = jax.tree.map(lambda u: -lr * u, upd)
-            return eqx.apply_updates(params, upd), opt_state, loss
-
-        gst = {"p": params, "o": tx.init(arrays), "i": 0}
-        plain = make_plain_step("analytic", N, 0.0, jitter, tx)
-        pst = {"p": pp, "o": tx.init(pp)}
-        key = np.asarray(jax.random.PRNGKey(0))
-
-        def run_g():
-            i = gst["i"] = gst["i"] + 1
-            gst["p"], gst["o"], loss = g_step(
-                gst["p"], gst["o"], Xd, Yd, idx[i % 4], 0.01
-            )
-            loss.block_until_ready()
-
-        def run_p():
-            i = gst["i"]
-            pst["p"], pst["o"], loss = plain(
-                pst["p"], pst["o"], key, Xd, Yd, idx[i % 4], 0.01
-            )
-            loss.block_until_ready()
-
-        t0 = time.perf_counter()
-        try:
-            run_g()
-        except Exception as e:  # noqa: BLE001 - report, do not crash the run
-            row["error"] = f"{type(e).__name__}: {str(e)[:300]}"
-            return row
-        row["gpjax_first_call_s"] = time.perf_counter() - t0
-        run_p()
-        tg, tp = [], []
-        for _ in range(reps):
-            t0 = time.perf_counter()
-            run_g()
-            tg.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            run_p()
-            tp.append(time.perf_counter() - t0)
-        row["gpjax_ms"] = 1e3 * statistics.median(tg)
-        row["plain_ms"] = 1e3 * statistics.median(tp)
-        row["ratio"] = statistics.median(a / b for a, b in zip(tg, tp, strict=True))
-        row["final_elbo_per_obs_gpjax"] = -float(neg(gst["p"], Xb, Yb)) / (B * P)
-        row["final_elbo_per_obs_plain"] = -float(
-            partial(
-                plain_loss,
-                n_total=N,
-                estimator="analytic",
-                min_noise=0.0,
-                jitter=jitter,
-            )(pst["p"], None, Xb, Yb)
-        ) / (B * P)
-        return row
-        print(
-            f"  peer P={P}: gpjax {row['gpjax_ms']:.0f} ms, plain "
-            f"{row['plain_ms']:.1f} ms",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    out["rows"] = [one(P) for P in (1, 62)]
+    out["rows"] = [_peer_row(P, reps) for P in (1, 62)]
     return out
+
+
+def _peer_row(P: int, reps: int) -> dict:
+    """One row: the ELBOs at identical parameters, then both steps timed."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    pb = _peer_problem(P)
+    Xd, Yd = jnp.asarray(pb["X"]), jnp.asarray(pb["Y"])
+    row = {"outputs": P, "n": N, "d_in": D, "m": M, "b": B}
+    # ---- ELBO agreement at identical parameters
+    q = _gpjax_problem(pb["X"], pb["Y"][:, 0], pb["Z"], pb["ls"], VAR, pb["noise"][0],
+                       pb["m"][0], pb["L"][0], JITTER)
+    Xb, Yb = Xd[pb["idx"][0]], Yd[pb["idx"][0]]
+    stds = jnp.sqrt(jnp.asarray(pb["noise"]))
+    theirs = float(_multi_elbo(q, stds, jnp.asarray(pb["m"])[:, :, None],
+                               jnp.asarray(pb["L"]), Xb, Yb, N))
+    pp = _plain_params(pb)
+    ours = -float(_plain_loss(pp, Xb, Yb))
+    row["elbo_gpjax"], row["elbo_plain"] = theirs, ours
+    row["elbo_rel_diff_raw"] = abs(theirs - ours) / abs(ours)
+    # GPJax adds its jitter to the diagonal of K_xx in q(f): the expected
+    # log-likelihood then carries −(N/B)·Σ_p B·jitter/(2σ_p²) more
+    offset = N / B * np.sum(B * JITTER * VAR / (2.0 * pb["noise"]))
+    row["elbo_rel_diff"] = abs(theirs - (ours - offset)) / abs(ours)
+    # ---- timing: GPJax step vs the plain step, interleaved
+    params = (q, stds, jnp.asarray(pb["m"])[:, :, None], jnp.asarray(pb["L"]))
+    _time_steps(row, params, pp, Xd, Yd, pb["idx"], reps)
+    return row
+
+
+def _peer_problem(P: int) -> dict:
+    """Windows, inducing inputs, start parameters and 4 minibatches, ``P`` outputs."""
+    import numpy as np
+
+    X, Y = synthetic_windows(N, D, P, np.float64)
+    rng = np.random.default_rng(0)
+    Z = X[rng.choice(N, M, replace=False)]
+    ls = np.full(D, np.sqrt(D))
+    noise = np.full(P, 0.05)
+    m = 0.3 * rng.standard_normal((P, M))
+    L = np.tril(0.02 * rng.standard_normal((P, M, M)), -1) + 0.5 * np.eye(M)
+    idx = [rng.permutation(N)[:B].astype(np.int32) for _ in range(4)]
+    return {"X": X, "Y": Y, "Z": Z, "ls": ls, "noise": noise, "m": m, "L": L,
+            "idx": idx}
+
+
+def _plain_params(pb: dict) -> dict:
+    """The plain step's parameters equal to :func:`_peer_problem`'s."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    L = pb["L"]
+    d = np.diagonal(L, axis1=-2, axis2=-1)
+    raw = np.tril(L, -1) + (d + np.log(-np.expm1(-d)))[..., None] * np.eye(M)
+    return {
+        "log_ls": jnp.log(jnp.asarray(pb["ls"])),
+        "log_var": jnp.log(jnp.asarray(VAR)),
+        "log_noise": jnp.log(jnp.asarray(pb["noise"])),
+        "Z": jnp.asarray(pb["Z"]),
+        "q_loc": jnp.asarray(pb["m"]),
+        "q_tril_raw": jnp.asarray(raw),
+    }
+
+
+def _plain_loss(pp: dict, Xb, Yb):  # noqa: ANN001, ANN202
+    """The plain step's negative ELBO (``analytic``) on one batch."""
+    return partial(
+        plain_loss,
+        n_total=N,
+        estimator="analytic",
+        min_noise=0.0,
+        jitter=JITTER,
+    )(pp, None, Xb, Yb)
+
+
+def _neg_elbo(params, bx, by):  # noqa: ANN001, ANN202
+    """GPJax's negative ELBO summed over the outputs, ``params = (q, σ, m, L)``."""
+    q_, s_, m_, r_ = params
+    return -_multi_elbo(q_, s_, m_, r_, bx, by, N)
+
+
+def _gpjax_step(tx):  # noqa: ANN001, ANN202
+    """GPJax's step as ``gpjax.fit`` takes it: filtered value-and-grad, then ``tx``."""
+    import equinox as eqx
+    import jax
+
+    @eqx.filter_jit
+    def g_step(params, opt_state, X, Y, ix, lr):  # noqa: ANN001, ANN202
+        bx, by = X[ix], Y[ix]
+        loss, grads = eqx.filter_value_and_grad(_neg_elbo)(params, bx, by)
+        upd, opt_state = tx.update(
+            grads, opt_state, eqx.filter(params, eqx.is_inexact_array)
+        )
+        upd = jax.tree.map(lambda u: -lr * u, upd)
+        return eqx.apply_updates(params, upd), opt_state, loss
+
+    return g_step
+
+
+def _time_steps(row: dict, params: tuple, pp: dict, Xd, Yd, idx: list,  # noqa: ANN001
+                reps: int) -> None:
+    """GPJax's and the plain step interleaved ``reps`` times into ``row``, and the
+    ELBO per observation of each after them (a GPJax failure: ``row['error']``)."""
+    import equinox as eqx
+    import jax
+    import numpy as np
+
+    tx = plain_tx()
+    arrays = eqx.filter(params, eqx.is_inexact_array)
+    g_step = _gpjax_step(tx)
+    gst = {"p": params, "o": tx.init(arrays), "i": 0}
+    plain = make_plain_step("analytic", N, 0.0, JITTER, tx)
+    pst = {"p": pp, "o": tx.init(pp)}
+    key = np.asarray(jax.random.PRNGKey(0))
+
+    def run_g():
+        i = gst["i"] = gst["i"] + 1
+        gst["p"], gst["o"], loss = g_step(
+            gst["p"], gst["o"], Xd, Yd, idx[i % 4], 0.01
+        )
+        loss.block_until_ready()
+
+    def run_p():
+        i = gst["i"]
+        pst["p"], pst["o"], loss = plain(
+            pst["p"], pst["o"], key, Xd, Yd, idx[i % 4], 0.01
+        )
+        loss.block_until_ready()
+
+    t0 = time.perf_counter()
+    try:
+        run_g()
+    except Exception as e:  # noqa: BLE001 - report, do not crash the run
+        row["error"] = f"{type(e).__name__}: {str(e)[:300]}"
+        return
+    row["gpjax_first_call_s"] = time.perf_counter() - t0
+    run_p()
+    tg, tp = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        run_g()
+        tg.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run_p()
+        tp.append(time.perf_counter() - t0)
+    row["gpjax_ms"] = 1e3 * statistics.median(tg)
+    row["plain_ms"] = 1e3 * statistics.median(tp)
+    row["ratio"] = statistics.median(a / b for a, b in zip(tg, tp, strict=True))
+    Xb, Yb = Xd[idx[0]], Yd[idx[0]]
+    P = row["outputs"]
+    row["final_elbo_per_obs_gpjax"] = -float(_neg_elbo(gst["p"], Xb, Yb)) / (B * P)
+    row["final_elbo_per_obs_plain"] = -float(_plain_loss(pst["p"], Xb, Yb)) / (B * P)
 
 
 def gpjax_installed() -> bool:

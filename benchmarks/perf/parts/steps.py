@@ -5,6 +5,7 @@ from __future__ import annotations
 import statistics
 import sys
 import time
+from collections.abc import Callable
 
 from perf.environment import load_average, set_precision
 from perf.options import RunOptions
@@ -18,100 +19,136 @@ from perf.timing import CompileCounter, time_calls
 
 def work_steps(task: dict) -> list[dict]:
     """rgp_zoo's step vs the plain step for each config (one precision)."""
-    import jax
     import numpy as np
 
     set_precision(task["precision"])
-    from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
     from rgp_zoo.models.gp_narx import GPNARX
 
     counter = CompileCounter()
     arch = GPNARX()
     dtype = np.float64 if task["precision"] == "f64" else np.float32
-    reps = task["reps"]
+    return [_step_row(cfg, arch, dtype, task["reps"], counter)
+            for cfg in task["configs"]]
 
-    def one(cfg: dict) -> dict:
-        d_in, m, b, est = cfg["d_in"], cfg["m"], cfg["b"], cfg["estimator"]
-        X, Y = synthetic_windows(N_WINDOWS, d_in, P_OUT, dtype)
-        config = narx_config(d_in, m, est, cfg["share_kernel"])
-        tc = TrainConfig(batch_size=b)
-        setup = prepare_svi(arch, {"X": X, "Y": Y}, config, tc, seed=0)
-        rng = np.random.default_rng(1)
-        idx = [rng.permutation(N_WINDOWS)[:b].astype(np.int32) for _ in range(8)]
-        keys = np.asarray(jax.random.split(jax.random.PRNGKey(2), 8))
-        mask = setup.freeze_mask()
-        # the step donates its state: keep a copy of the initial parameters
-        params0 = jax.tree.map(np.array, setup.constrain(setup.state))
-        st = {"np": [setup.state, setup.opt_state], "i": 0}
 
-        def np_step():
-            i = st["i"] = st["i"] + 1
-            up, os_, loss = setup.step(
-                st["np"][0],
-                st["np"][1],
-                keys[i % 8],
-                setup.data,
-                idx[i % 8],
-                0.01,
-                mask,
-                setup.transforms,
-            )
-            loss.block_until_ready()
-            st["np"] = [up, os_]
+def _step_row(cfg: dict, arch, dtype, reps: int, counter: CompileCounter) -> dict:  # noqa: ANN001
+    """One configuration: its first step, then rgp_zoo's and the plain step timed
+    interleaved (``reps`` each), and their ELBOs at identical parameters."""
+    import jax
+    import numpy as np
 
-        c0 = counter.count
+    from rgp_zoo.infer.config import TrainConfig
+    from rgp_zoo.infer.fit import prepare_svi
+
+    d_in, m, b, est = cfg["d_in"], cfg["m"], cfg["b"], cfg["estimator"]
+    X, Y = synthetic_windows(N_WINDOWS, d_in, P_OUT, dtype)
+    config = narx_config(d_in, m, est, cfg["share_kernel"])
+    tc = TrainConfig(batch_size=b)
+    setup = prepare_svi(arch, {"X": X, "Y": Y}, config, tc, seed=0)
+    idx, keys = _batches(b)
+    mask = setup.freeze_mask()
+    # the step donates its state: keep a copy of the initial parameters
+    params0 = jax.tree.map(np.array, setup.constrain(setup.state))
+    st = {"np": [setup.state, setup.opt_state], "i": 0}
+    np_step = _rgp_zoo_step(setup, st, idx, keys, mask)
+
+    c0 = counter.count
+    t0 = time.perf_counter()
+    np_step()
+    first_np = time.perf_counter() - t0
+    row = dict(cfg, n=N_WINDOWS, p=P_OUT)
+    row["compiles_first_step"] = counter.count - c0
+    fns = {"rgp_zoo": np_step}
+    if cfg["share_kernel"]:
+        plain_step = _plain_step(setup, st, params0, config, est, idx, keys)
         t0 = time.perf_counter()
-        np_step()
-        first_np = time.perf_counter() - t0
-        row = dict(cfg, n=N_WINDOWS, p=P_OUT)
-        row["compiles_first_step"] = counter.count - c0
-        fns = {"rgp_zoo": np_step}
-        if cfg["share_kernel"]:
-            plain = make_plain_step(
-                est, N_WINDOWS, config.min_noise, config.gp.jitter, plain_tx()
-            )
-            pp = plain_params_from(params0, config.min_noise)
-            ps = {"p": [pp, plain_tx().init(pp)]}
-            Xd, Yd = setup.data["X"], setup.data["Y"]
+        plain_step()
+        row["compile_plain_s"] = time.perf_counter() - t0
+        fns["plain"] = plain_step
+        row["elbo_check"] = elbo_check(setup, params0, config, arch, X, Y, b, est)
+    c1 = counter.count
+    times = time_calls(fns, reps)
+    row["recompiles_during_timing"] = counter.count - c1
+    _add_times(row, times, first_np)
+    row["load"] = load_average()
+    print(
+        f"  step {cfg}: {row['median_ms']:.1f} ms "
+        f"(plain {row.get('plain_median_ms', float('nan')):.1f})",
+        file=sys.stderr,
+        flush=True,
+    )
+    return row
 
-            def plain_step():
-                i = st["i"]
-                p, o, loss = plain(
-                    ps["p"][0], ps["p"][1], keys[i % 8], Xd, Yd, idx[i % 8], 0.01
-                )
-                loss.block_until_ready()
-                ps["p"] = [p, o]
 
-            t0 = time.perf_counter()
-            plain_step()
-            row["compile_plain_s"] = time.perf_counter() - t0
-            fns["plain"] = plain_step
-            row["elbo_check"] = elbo_check(setup, params0, config, arch, X, Y, b, est)
-        c1 = counter.count
-        times = time_calls(fns, reps)
-        row["recompiles_during_timing"] = counter.count - c1
-        med = statistics.median(times["rgp_zoo"])
-        row["median_ms"] = 1e3 * med
-        row["best_ms"] = 1e3 * min(times["rgp_zoo"])
-        row["compile_s"] = max(first_np - med, 0.0)
-        row["floor_gflop"] = floor_flops(d_in, m, b, P_OUT, est) / 1e9
-        if "plain" in times:
-            row["plain_median_ms"] = 1e3 * statistics.median(times["plain"])
-            row["peer_ratio"] = statistics.median(
-                a / p for a, p in zip(times["rgp_zoo"], times["plain"], strict=True)
-            )
-        row["load"] = load_average()
-        print(
-            f"  step {cfg}: {row['median_ms']:.1f} ms "
-            f"(plain {row.get('plain_median_ms', float('nan')):.1f})",
-            file=sys.stderr,
-            flush=True,
+def _batches(b: int) -> tuple[list, object]:
+    """The 8 minibatches (window indices) and keys the timed steps cycle through."""
+    import jax
+    import numpy as np
+
+    rng = np.random.default_rng(1)
+    idx = [rng.permutation(N_WINDOWS)[:b].astype(np.int32) for _ in range(8)]
+    keys = np.asarray(jax.random.split(jax.random.PRNGKey(2), 8))
+    return idx, keys
+
+
+def _rgp_zoo_step(setup, st: dict, idx: list, keys, mask) -> Callable[[], None]:  # noqa: ANN001
+    """rgp_zoo's step as a blocking call; it advances ``st`` (state, step count)."""
+
+    def np_step():
+        i = st["i"] = st["i"] + 1
+        up, os_, loss = setup.step(
+            st["np"][0],
+            st["np"][1],
+            keys[i % 8],
+            setup.data,
+            idx[i % 8],
+            0.01,
+            mask,
+            setup.transforms,
         )
-        return row
+        loss.block_until_ready()
+        st["np"] = [up, os_]
 
-    results = [one(cfg) for cfg in task["configs"]]
-    return results
+    return np_step
+
+
+def _plain_step(setup, st: dict, params0: dict, config, est: str, idx: list, keys  # noqa: ANN001
+                ) -> Callable[[], None]:
+    """The plain step from the same parameters as a blocking call, on the batch
+    and key of rgp_zoo's latest step (``st``)."""
+    plain = make_plain_step(
+        est, N_WINDOWS, config.min_noise, config.gp.jitter, plain_tx()
+    )
+    pp = plain_params_from(params0, config.min_noise)
+    ps = {"p": [pp, plain_tx().init(pp)]}
+    Xd, Yd = setup.data["X"], setup.data["Y"]
+
+    def plain_step():
+        i = st["i"]
+        p, o, loss = plain(
+            ps["p"][0], ps["p"][1], keys[i % 8], Xd, Yd, idx[i % 8], 0.01
+        )
+        loss.block_until_ready()
+        ps["p"] = [p, o]
+
+    return plain_step
+
+
+def _add_times(row: dict, times: dict[str, list[float]], first_np: float) -> None:
+    """The timing columns of ``row`` from the interleaved ``times`` (seconds) and
+    the first step's ``first_np``; the FLOP floor of its configuration."""
+    med = statistics.median(times["rgp_zoo"])
+    row["median_ms"] = 1e3 * med
+    row["best_ms"] = 1e3 * min(times["rgp_zoo"])
+    row["compile_s"] = max(first_np - med, 0.0)
+    row["floor_gflop"] = (
+        floor_flops(row["d_in"], row["m"], row["b"], P_OUT, row["estimator"]) / 1e9
+    )
+    if "plain" in times:
+        row["plain_median_ms"] = 1e3 * statistics.median(times["plain"])
+        row["peer_ratio"] = statistics.median(
+            a / p for a, p in zip(times["rgp_zoo"], times["plain"], strict=True)
+        )
 
 
 def elbo_check(setup, params, config, arch, X, Y, b, est) -> dict:  # noqa: ANN001
