@@ -1,14 +1,77 @@
-"""The performance page's record of runs (``benchmarks/perf_svi.py`` ``phase_record``,
-``benchmarks/perf_doc.py`` *Runs across machine phases*): what a run keeps, and
-that the page counts the runs that met each target correctly."""
+"""The performance page against the results it is rendered from.
+
+What a run keeps in the results' ``history`` (``perf.store.phase_record``), that
+the page's *Runs across machine phases* (``perf.page.history``) shows every run
+and counts the runs that met each target, and that the page rendered from the
+committed ``benchmarks/results/perf_svi.json`` states the numbers that file holds.
+The checks read the page's sections, tables and numbers, not its sentences: a
+rewording passes, a wrong or missing number fails.
+"""
 
 from __future__ import annotations
 
-from perf import store as perf_svi
-from perf.page.history import history_section
-from perf.page.latent import JUDGED
+import json
+import re
 
-LATENT = ("gp_narx (B = 500 windows)", *JUDGED, "latent_rgp 4.2a (window)")
+from perf.page.history import history_section
+from perf.page.latent import JUDGED, WINDOW
+from perf.page.render import render
+from perf.settings import MOCAP, RESULTS
+from perf.store import phase_record
+
+LATENT = ("gp_narx (B = 500 windows)", *JUDGED, WINDOW)
+#: a number as the page writes one (not the digits inside a name such as "f64")
+NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:e[-+]\d+)?")
+
+
+def numbers(text: str) -> list[float]:
+    """The numbers written in ``text``, in order."""
+    return [float(x) for x in NUMBER.findall(text)]
+
+
+def as_written(value: float, fmt: str) -> float:
+    """``value`` rounded as the page formats it (``fmt``, e.g. ``.1f``)."""
+    return float(f"{value:{fmt}}")
+
+
+def sections(page: str) -> dict[str, str]:
+    """``## heading`` -> the text under it, for every section of ``page``."""
+    out = {}
+    for chunk in re.split(r"^## ", page, flags=re.MULTILINE)[1:]:
+        heading, _, body = chunk.partition("\n")
+        out[heading] = body
+    return out
+
+
+def section(page: str, start: str) -> str:
+    """The one section of ``page`` whose heading starts with ``start``."""
+    [body] = [b for h, b in sections(page).items() if h.startswith(start)]
+    return body
+
+
+def tables(text: str) -> list[list[list[str]]]:
+    """Every Markdown table in ``text``: its rows of cells, the header row first."""
+    out: list[list[list[str]]] = []
+    current = None
+    for line in text.splitlines():
+        if not line.startswith("|"):
+            current = None
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if all(set(c) <= set("-: ") for c in cells):
+            continue  # the header's separator
+        if current is None:
+            current = []
+            out.append(current)
+        current.append(cells)
+    return out
+
+
+def around_table(text: str) -> tuple[str, str]:
+    """The text of ``text`` before its first table line and after its last."""
+    lines = text.splitlines()
+    rows = [i for i, line in enumerate(lines) if line.startswith("|")]
+    return "\n".join(lines[: rows[0]]), "\n".join(lines[rows[-1] + 1 :])
 
 
 def _report(x_judged: float, compile_s: float, f64_ms: float, f32_ms: float,
@@ -30,7 +93,7 @@ def _report(x_judged: float, compile_s: float, f64_ms: float, f32_ms: float,
 
 def test_phase_record_keeps_the_headline_numbers_of_the_measured_parts():
     rep = _report(1.9, 4.0, 28.0, 14.0, 0.3)
-    rec = perf_svi.phase_record(rep, {"steps", "latent", "rollout"}, (80.0, 60.0), "abc")
+    rec = phase_record(rep, {"steps", "latent", "rollout"}, (80.0, 60.0), "abc")
     assert (rec["commit"], rec["gemm_f64_1024_start"], rec["gemm_f64_1024"]) == (
         "abc", 80.0, 60.0)
     # only the mocap size with the analytic estimator (D_in = 62 and sampled_u dropped)
@@ -38,22 +101,83 @@ def test_phase_record_keeps_the_headline_numbers_of_the_measured_parts():
                             "f32": {"median_ms": 14.0, "best_ms": 13.0}}
     assert rec["latent"]["latent_rgp 4.2a (gru)"]["x_narx"] == 1.9
     assert rec["rollout"] == {"median_s": 0.3, "best_s": 0.15}
-    only_steps = perf_svi.phase_record(rep, {"steps"}, (None, 60.0), "abc")
+    only_steps = phase_record(rep, {"steps"}, (None, 60.0), "abc")
     assert "latent" not in only_steps and "rollout" not in only_steps
 
 
-def test_history_section_counts_the_runs_that_met_each_target():
+def test_history_section_shows_every_run_and_counts_the_targets_met():
     runs = [((1.9, 4.0, 28.0, 14.0, 0.3), {"steps", "latent", "rollout"}),
             ((2.1, 6.0, 31.0, 16.0, 0.6), {"steps", "latent", "rollout"}),
             ((1.5, 4.5, 0.0, 0.0, 0.0), {"latent"})]
-    history = [perf_svi.phase_record(_report(*nums), parts, (70.0, 50.0), f"c{i}")
+    history = [phase_record(_report(*nums), parts, (70.0, 50.0), f"c{i}")
                for i, (nums, parts) in enumerate(runs)]
     text = "\n".join(history_section({"history": history}))
-    assert ("latent ≤ 2x NARX (the judged rows) in 2 of 3 runs, first-step compile "
-            "≤ 5 s in 2 of 3; mocap f64 ≤ 30 ms in 1 of 2, f32 ≤ 15 ms in 1 of 2; "
-            "rollout ≤ 0.5 s in 1 of 2.") in text
-    assert "50–70 GFLOP/s" in text
-    row = next(line for line in text.splitlines() if "| c0 " in line)
-    assert "1.50 / 1.90 / 1.50 / 1.50 / 9.00" in row  # judged rows, then the window
-    assert "28.0 (27.0)" in row and "0.300 (0.150)" in row
+    [table] = tables(text)
+    header, *rows = table
+    assert [row[1] for row in rows] == ["c0", "c1", "c2"]  # one row per run, in order
+    assert all(len(row) == len(header) for row in rows)
+    # after the commit: GEMM start and end, GP-NARX ms, x NARX of the judged rows
+    # then the window kind, the slowest compile, f64 and f32 ms (best), rollout s
+    # (best); the third run recorded only its latent part
+    assert numbers(" ".join(rows[0][2:])) == [
+        70.0, 50.0, 10.0, 1.5, 1.9, 1.5, 1.5, 9.0, 4.0, 28.0, 27.0, 14.0, 13.0,
+        0.3, 0.15]
+    assert numbers(" ".join(rows[1][2:])) == [
+        70.0, 50.0, 10.0, 1.5, 2.1, 1.5, 1.5, 9.0, 6.0, 31.0, 30.0, 16.0, 15.0,
+        0.6, 0.3]
+    assert numbers(" ".join(rows[2][2:])) == [
+        70.0, 50.0, 10.0, 1.5, 1.5, 1.5, 1.5, 9.0, 4.5]
+    before, after = around_table(text)
+    assert {50.0, 70.0} <= set(numbers(before))  # the range of the GEMM rates
+    # met / runs of: latent ≤ 2x NARX, compile ≤ 5 s, f64 ≤ 30 ms, f32 ≤ 15 ms,
+    # rollout ≤ 0.5 s (a run counts for the targets of the parts it recorded)
+    counts = [(int(a), int(b)) for a, b in re.findall(r"(\d+) of (\d+)", after)]
+    assert counts == [(2, 3), (2, 3), (1, 2), (1, 2), (1, 2)]
     assert history_section({}) == []
+
+
+def test_page_states_the_committed_results():
+    rep = json.loads(RESULTS.read_text())
+    page = render(rep)
+
+    [ceiling] = tables(section(page, "Matmul ceiling"))
+    expected = [[as_written(v["median_gflops"], ".1f"),
+                 as_written(v["best_gflops"], ".1f")]
+                for shapes in rep["ceiling"].values() for v in shapes.values()]
+    assert [numbers(" ".join(row[2:])) for row in ceiling[1:]] == expected
+
+    [steps] = tables(section(page, "SVI step"))
+    assert len(steps) - 1 == len(rep["steps"])
+    for row, r in zip(steps[1:], rep["steps"], strict=True):
+        assert numbers(row[0]) == [r["d_in"], r["m"], r["b"]]
+        assert numbers(" ".join(row[1:3])) == [as_written(r["median_ms"], ".1f"),
+                                               as_written(r["best_ms"], ".1f")]
+        assert f"{r['compile_s']:.2f}" in row
+
+    [targets] = tables(section(page, "Targets at the mocap size"))
+    f64 = next(r for r in rep["steps"] if (r["d_in"], r["m"], r["b"]) == MOCAP
+               and r["precision"] == "f64" and r["estimator"] == "analytic")
+    measured = [numbers(row[1]) for row in targets[1:]]
+    assert [as_written(f64["median_ms"], ".1f"), as_written(f64["best_ms"], ".1f")] in (
+        measured)
+    assert [as_written(rep["rollout"]["median_s"], ".3f")] in measured
+
+    [history] = tables(section(page, "Runs across machine phases"))
+    assert [row[:2] for row in history[1:]] == [[h["date"], h["commit"]]
+                                                for h in rep["history"]]
+
+    [est] = tables(section(page, "Estimator default"))
+    assert [row[0] for row in est[1:]] == list(rep["estimator"])
+    for row, runs in zip(est[1:], rep["estimator"].values(), strict=True):
+        assert numbers(row[1]) == [as_written(x["elbo_per_obs"], ".2f") for x in runs]
+        assert numbers(row[2]) == [as_written(x["mse"], ".4f") for x in runs]
+
+    ro = rep["rollout"]
+    assert {ro["paths"], ro["horizon"], ro["d"], as_written(ro["median_s"], ".3f"),
+            ro["compiles_first_call"]} <= set(numbers(section(page, "Rollout")))
+
+    remeasured = section(page, "Re-measurements")
+    for up in rep["updated"]:
+        assert f"`{up['command']}`" in remeasured
+        assert up.get("commit", "") in remeasured
+
