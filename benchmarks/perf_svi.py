@@ -17,10 +17,11 @@ ratio measured in the same process, steps interleaved):
 
 * **step** - one SVI step of rgp_zoo's NumPyro GP-NARX (``prepare_svi``: the exact
   step ``fit_svi`` runs: minibatch gather, ELBO, gradient, clipping, Adam) next to
-  :func:`plain_loss`, a hand-written plain-JAX SVGP step of the same estimator,
-  parameterisation and optimiser (the expert's baseline; "peer ratio" = rgp_zoo /
-  plain, paired per repeat). GFLOP/s is :func:`floor_flops` / median time; "x ceil"
-  is that rate over the measured matmul rate of the same precision.
+  :func:`perf.plain_step.plain_loss`, a hand-written plain-JAX SVGP step of the
+  same estimator, parameterisation and optimiser (the expert's baseline; "peer
+  ratio" = rgp_zoo / plain, paired per repeat). GFLOP/s is
+  :func:`perf.problems.floor_flops` / median time; "x ceil" is that rate over the
+  measured matmul rate of the same precision.
 * **allocator** - the mocap-size steps with glibc's default heap settings against
   :func:`rgp_zoo.tune_allocator` (freed buffers stay mapped), each in its own
   subprocess, alternated twice (the other tables run tuned unless
@@ -47,6 +48,9 @@ ratio measured in the same process, steps interleaved):
   (:func:`rgp_zoo.enable_compilation_cache`): the first fills it, the second loads.
 * **peer** - GPJax's SVGP on the same problems when ``gpjax`` is importable
   (``pip install .[peer]``), with an ELBO agreement check at identical parameters.
+
+The pieces live in the package ``benchmarks/perf/`` (one module per part in
+``perf/parts/``, the page in ``perf/page/``); this script is its command line.
 """
 
 from __future__ import annotations
