@@ -175,3 +175,20 @@ def test_the_plain_path_leaves_the_allocator_and_blas_threads_alone():
     assert got["status"] == "default (RGP_ZOO_FAST=0)"
     assert got["MALLOC_MMAP_THRESHOLD_"] == "(unset)"
     assert got["blas"] is None
+
+
+def test_program_entry_loads_no_numerics_before_the_blas_limit():
+    """``import rgp_zoo`` and the CLI module load neither NumPy, SciPy nor JAX.
+
+    OpenBLAS reads ``OPENBLAS_NUM_THREADS`` once, when it is first loaded; the CLI
+    calls ``limit_blas_threads`` after its imports. When the CPU tuning package was
+    fenced off its ``__init__`` imported JAX, the limit came too late, and every
+    benchmark's LAPACK results (a ridge AR's eigendecomposition, jaxlib's
+    Cholesky) changed in their last bits.
+    """
+    code = (
+        "import json, sys, rgp_zoo, rgp_zoo.runtime, rgp_zoo.bench.cli; "
+        "print(json.dumps(sorted(m for m in ('numpy', 'scipy', 'jax', 'jaxlib') "
+        "if m in sys.modules)))"
+    )
+    assert _run_probe(code, [], (), {}) == []

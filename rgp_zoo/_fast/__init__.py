@@ -36,21 +36,47 @@ The measured times behind these choices are in ``docs/performance.md``.
 The library's model code imports only the names below.
 """
 
-from rgp_zoo._fast.cache import CompiledCache
-from rgp_zoo._fast.hazards import warn_batched_cholesky_hazard
-from rgp_zoo._fast.keys import site_keys
-from rgp_zoo._fast.linalg import (
-    diagonal,
-    inverse_factor,
-    place_strict_lower,
-    quadratic_traces,
-    strict_lower,
-)
-from rgp_zoo._fast.noise import standard_normal
-from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking, pack_limit
-from rgp_zoo._fast.recurrences import gru_states, recurrence, split_mlp
-from rgp_zoo._fast.switch import ENV, enabled, fast_path
-from rgp_zoo._fast.tril import SoftplusTrilTransform, softplus_tril
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+#: where each public name lives; imported on first use (PEP 562), so that importing
+#: this package (``rgp_zoo.runtime`` does, at program entry) loads neither JAX nor
+#: NumPy: OpenBLAS reads its thread count when it is first loaded, after
+#: :func:`~rgp_zoo._fast.runtime.limit_blas_threads` has set it
+_HOMES = {
+    "CompiledCache": "cache",
+    "warn_batched_cholesky_hazard": "hazards",
+    "site_keys": "keys",
+    "diagonal": "linalg",
+    "inverse_factor": "linalg",
+    "place_strict_lower": "linalg",
+    "quadratic_traces": "linalg",
+    "strict_lower": "linalg",
+    "standard_normal": "noise",
+    "PACK_MAX_SIZE": "packing",
+    "ParamPacking": "packing",
+    "pack_limit": "packing",
+    "gru_states": "recurrences",
+    "recurrence": "recurrences",
+    "split_mlp": "recurrences",
+    "ENV": "switch",
+    "enabled": "switch",
+    "fast_path": "switch",
+    "SoftplusTrilTransform": "tril",
+    "softplus_tril": "tril",
+}
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "ENV",
