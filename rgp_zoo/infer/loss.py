@@ -5,8 +5,8 @@ A :class:`~rgp_zoo.models.base.LossArchitecture` declares a
 negative log-likelihood per scored observation) and the units a minibatch draws.
 :func:`fit_loss` minimises it with what every trainer shares
 (:mod:`rgp_zoo.infer.optim`): the clipped Adam of :func:`~rgp_zoo.infer.optim.adam`,
-the learning rate of each step (:func:`~rgp_zoo.infer.optim.learning_rates`), passed
-to the one compiled step as an argument, the freeze rule
+the stages' learning rates (:func:`~rgp_zoo.infer.optim.lr_schedule`, the schedule
+of :func:`~rgp_zoo.infer.optim.learning_rates`), the freeze rule
 (:func:`~rgp_zoo.infer.optim.frozen`) and
 :class:`~rgp_zoo.infer.optim.DivergenceError`.
 
@@ -18,9 +18,17 @@ fits are the ones its results were computed with:
   per epoch on the host;
 * a frozen parameter's update is zeroed after Adam, which still sees its gradient
   (its moments and the clipped norm include it); SVI zeroes the gradient before;
-* the step adds ``(-lr · update) · mask``; SVI subtracts ``lr · mask · update``:
-  the same in exact arithmetic, not in floating point (measured: written as SVI's,
-  the GRU's trace changes from its second step on);
+* the learning rate is in the optimiser's chain (``adam(train_config,
+  lr_schedule(train_config))``, as ``optax.adam`` of the schedule): a function of
+  the step count inside the compiled step, a constant when there is one stage,
+  where SVI passes each step's rate as an argument. Measured on
+  ``models/gru_toy.toml`` (one stage): with the rate as an argument the trace
+  changes from its second step on (1e-9 in x64) and the forecasts completely
+  after its 800 steps;
+* the step adds ``(-lr · direction) · mask`` (``optax.apply_updates`` of the
+  masked updates); SVI subtracts ``lr · mask · update``: the same in exact arithmetic,
+  not in floating point (measured: written as SVI's, the GRU's trace changes from
+  its second step on);
 * the loss is read back at every step; :class:`~rgp_zoo.core.config.Convergence`
   is not applied (every stage runs its ``steps``).
 
@@ -37,6 +45,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
@@ -45,6 +54,7 @@ from rgp_zoo.infer.optim import (
     adam,
     frozen,
     learning_rates,
+    lr_schedule,
     nonfinite,
     overflow_note,
 )
@@ -82,8 +92,8 @@ def fit_loss(
     """
     t_start = time.perf_counter()
     problem = arch.loss_problem(train, config, seed=seed)
-    tx = adam(train_config)
-    lrs = learning_rates(train_config)
+    tx = adam(train_config, lr_schedule(train_config))
+    lrs = learning_rates(train_config)  # the schedule's, for a divergence's report
     params = {k: jnp.asarray(v) for k, v in problem.params.items()}
     opt_state = tx.init(params)
     units = jnp.asarray(problem.units)
@@ -98,11 +108,11 @@ def fit_loss(
         return jax.value_and_grad(problem.loss)(p, rows)
 
     @jax.jit
-    def step(p: dict[str, Any], state: Any, key: jax.Array, lr: Any, mask: Any):
+    def step(p: dict[str, Any], state: Any, key: jax.Array, mask: Any):
         loss, grads = value_and_grad(p, key)
-        updates, state = tx.update(grads, state, p)
-        p = jax.tree.map(lambda x, u, m: x + (-lr * u) * m, p, updates, mask)
-        return p, state, loss
+        updates, state = tx.update(grads, state, p)  # -lr · Adam's direction
+        updates = jax.tree.map(lambda u, m: u * m, updates, mask)
+        return optax.apply_updates(p, updates), state, loss
 
     bar = None
     if train_config.progress:
@@ -121,7 +131,7 @@ def fit_loss(
         for _ in range(stage.steps):
             t_step = time.perf_counter()
             key = jax.random.fold_in(problem.key, i)
-            after, opt_state, loss = step(params, opt_state, key, lrs[i], mask)
+            after, opt_state, loss = step(params, opt_state, key, mask)
             value = float(loss)
             if i == 0:
                 compile_seconds = time.perf_counter() - t_step

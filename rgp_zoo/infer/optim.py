@@ -4,12 +4,20 @@ A :class:`~rgp_zoo.core.config.TrainConfig` trains by Adam (optax's defaults),
 after a global gradient-norm clip when ``clip_norm`` is set, with a learning rate
 that is constant within each of its stages:
 
-* :func:`adam` is the optax chain; its updates are Adam's direction, not yet
-  scaled by the learning rate;
-* :func:`learning_rates` is the learning rate of every step, the stages' schedule.
-  A trainer passes the step's rate to its compiled step as an argument and
-  descends by it, so one compiled step serves every stage (and the SVI step of
-  :mod:`rgp_zoo.infer.fit` is cached across fits whatever their schedule);
+* :func:`learning_rates` is the learning rate of every step, the stages'
+  schedule; :func:`lr_schedule` is the same schedule as an optax schedule of the
+  step count;
+* :func:`adam` is the optax chain. Without a schedule its updates are Adam's
+  direction, not yet scaled by the learning rate: the SVI trainer passes the
+  step's rate (:func:`learning_rates`) to its compiled step as an argument, so
+  its step is cached across fits whatever their schedule. With
+  :func:`lr_schedule` the chain ends with the scaling by the learning rate, and
+  its updates are the step itself: the trainer of an architecture's own loss
+  does that, because the rate is then part of the compiled program (a
+  compile-time constant when there is one stage), and the GRU's fits are the
+  ones its results were computed with only so (a rate passed as an argument
+  changes them in the last bits from the second step on, and after hundreds of
+  steps completely);
 * :func:`frozen` is the freeze rule: a stage holds fixed every parameter whose
   name contains one of its ``freeze`` substrings;
 * :class:`DivergenceError` is what a trainer raises when the loss becomes NaN or
@@ -29,6 +37,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from rgp_zoo.core.config import TrainConfig
@@ -39,27 +48,49 @@ __all__ = [
     "adam",
     "frozen",
     "learning_rates",
+    "lr_schedule",
     "nonfinite",
     "overflow_note",
 ]
 
 
-def adam(train_config: TrainConfig) -> optax.GradientTransformation:
+def adam(
+    train_config: TrainConfig, learning_rate: optax.Schedule | None = None
+) -> optax.GradientTransformation:
     """The optimiser of ``train_config``: clip (when ``clip_norm`` is set), then Adam.
 
-    The chain ends with Adam's scaling (``optax.scale_by_adam``, its default
-    moments and epsilon): its updates are the direction of the step, which the
-    trainer scales by the step's learning rate (:func:`learning_rates`).
+    Adam is ``optax.scale_by_adam`` with its default moments and epsilon. Without
+    ``learning_rate`` the chain ends there: its updates are the direction of the
+    step, which the trainer scales by the step's learning rate
+    (:func:`learning_rates`). With ``learning_rate`` (:func:`lr_schedule`) the
+    chain ends with ``optax.scale_by_learning_rate`` of it, as ``optax.adam``
+    does: its updates are the step, to be added to the parameters.
     """
     transforms = [optax.scale_by_adam()]
     if train_config.clip_norm is not None:
         transforms.insert(0, optax.clip_by_global_norm(train_config.clip_norm))
+    if learning_rate is not None:
+        transforms.append(optax.scale_by_learning_rate(learning_rate))
     return optax.chain(*transforms)
 
 
 def learning_rates(train_config: TrainConfig) -> list[float]:
     """The learning rate of each step, ``total_steps`` of them, stage after stage."""
     return [s.learning_rate for s in train_config.stages for _ in range(s.steps)]
+
+
+def lr_schedule(train_config: TrainConfig) -> optax.Schedule:
+    """:func:`learning_rates` as an optax schedule of the step count.
+
+    The stages' constant rates joined at the stages' boundaries
+    (``optax.join_schedules``); a single stage is its constant, which the
+    compiled step then holds as a constant.
+    """
+    stages = train_config.stages
+    boundaries = np.cumsum([s.steps for s in stages])[:-1].tolist()
+    return optax.join_schedules(
+        [optax.constant_schedule(s.learning_rate) for s in stages], boundaries
+    )
 
 
 def frozen(name: str, patterns: Iterable[str]) -> bool:
