@@ -355,7 +355,7 @@ _CODE_MEASUREMENTS = [
     "operation instead of `lags` slices and a concatenation removed, with their "
     "transposes, 125 of the 900 fused kernels of the latent RGP's step and about "
     "2 s of its compile time.",
-    "- `rgp_zoo.models.ridge_ar`: simulating 4 candidates together, whose "
+    "- `rgp_zoo.models.ridge_cv`: simulating 4 candidates together, whose "
     "weights (about 0.6 MB each for 20 lags of 62 channels) stay in cache for "
     "all steps, ran 2.5x faster than streaming every candidate's weights "
     "through each step.",

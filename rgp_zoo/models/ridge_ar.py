@@ -42,10 +42,12 @@ beside the shared-penalty candidates; the lowest score wins either way.
 
 **Stability guard** (a competent user's check of a fitted linear AR; opt-in,
 ``stability_guard=True``: without it the best CV score wins and only its
-spectral radius is recorded). The candidates are taken in order of CV score (ties as the plain argmin would break
-them) and each is refitted on all training sequences; the first whose
-:func:`companion_matrix` has spectral radius :math:`\rho \le 1 +`
-:data:`STABILITY_TOLERANCE` (``1e-3``) is the model. The CV alone cannot see an
+spectral radius is recorded). The candidates are taken in order of CV score
+(ties as the plain argmin would break them) and each is refitted on all training
+sequences; the first whose
+:func:`~rgp_zoo.models.ridge_algebra.companion_matrix` has spectral radius
+:math:`\rho \le 1 +` :data:`~rgp_zoo.models.ridge_algebra.STABILITY_TOLERANCE`
+(``1e-3``) is the model. The CV alone cannot see an
 unstable mode that grows slowly: it scores held-out simulations over the training
 sequences' lengths (or only a validation tail of 25 % with ``N < 3``), so a mode of
 radius 1.02 costs it little over 100 steps and explodes over the test's horizon
@@ -60,10 +62,10 @@ stored in ``FittedModel.extras``; when no finite candidate is stable the fit fai
 Per lag the windows are built once; per fold one eigendecomposition of the centred
 Gram matrix, :math:`X_cX_c^\top = U\,\mathrm{diag}(e)\,U^\top`, gives every
 :math:`\lambda` at once, :math:`W(\lambda) = X_c^\top U\,\mathrm{diag}(1/(e+\lambda))
-\,U^\top Y_c` (the primal Gram when there are more windows than regressors), and
-the simulations of all (held-out sequence, :math:`\lambda`) candidates run as one
-batched ``lax.scan`` (lags padded with zero weights to a few shared layouts, so a
-grid compiles a few simulations). The chosen lags and penalties and the whole CV
+\,U^\top Y_c` (the primal Gram when there are more windows than regressors;
+:mod:`rgp_zoo.models.ridge_algebra`), and the simulations of all (held-out
+sequence, :math:`\lambda`) candidates run as one batched ``lax.scan``
+(:mod:`rgp_zoo.models.ridge_cv`). The chosen lags and penalties and the whole CV
 table are stored in ``FittedModel.extras``; the final model is refitted on all
 training sequences with the chosen values.
 
@@ -98,7 +100,6 @@ simulation error on validation data.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -109,9 +110,7 @@ import numpy as np
 
 from rgp_zoo.core.config import IDENTITY_WHEN_SET, TrainConfig
 from rgp_zoo.core.prediction import Prediction
-from rgp_zoo.data.errors import WindowError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.data.windows import first_target_index, lag_stack, narx_windows
 from rgp_zoo.models._baseline_checks import (
     _check_int,
     _check_positive,
@@ -125,6 +124,19 @@ from rgp_zoo.models.base import (
     IncompatibleDataError,
 )
 from rgp_zoo.models.linear_ar import _linear_rollout, linear_rollout_inputs
+from rgp_zoo.models.ridge_algebra import (
+    STABILITY_TOLERANCE,
+    companion_matrix,
+    ridge_path,
+    spectral_radius,
+)
+from rgp_zoo.models.ridge_cv import (
+    MIN_LOO_SEQUENCES,
+    CVScores,
+    cv_folds,
+    score_candidates,
+)
+from rgp_zoo.models.ridge_selection import Selection, select_candidate
 
 __all__ = [
     "MIN_LOO_SEQUENCES",
@@ -136,13 +148,11 @@ __all__ = [
     "spectral_radius",
 ]
 
-#: fewer training sequences than this: a validation split instead of leave-one-out
-MIN_LOO_SEQUENCES = 3
 #: floor of the residual noise variance (a noise-free training set, e.g. the sine,
 #: leaves none: the predictive still needs a proper density)
 _MIN_NOISE_VAR = 1e-12
-#: models with at most this many weights (P·D) share one CV simulation layout
-_SMALL_MODEL = 4096
+
+
 
 
 def _check_int_grid(name: str, value: Any, minimum: int) -> None:
@@ -263,418 +273,6 @@ class RidgeARConfig:
         return np.geomspace(self.lambda_min, self.lambda_max, self.num_lambdas)
 
 
-# ------------------------------------------------------------------ closed form
-
-
-@dataclass(frozen=True)
-class _Basis:
-    """What ridge needs for any penalty: ``W(λ) = M diag(1/(e+λ)) B``.
-
-    Attributes:
-        x_mean: ``x̄ (P,)``.
-        y_mean: ``ȳ (D,)``.
-        e: eigenvalues ``(r,)`` of the decomposed Gram matrix (``>= 0``).
-        m: ``(P, r)``.
-        b: ``(r, D)``.
-    """
-
-    x_mean: np.ndarray
-    y_mean: np.ndarray
-    e: np.ndarray
-    m: np.ndarray
-    b: np.ndarray
-
-    def weights(self, lambdas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``W (K, P, D)``, ``b (K, D)``, ``ν (K, D)`` for penalties ``(K, D)``."""
-        inv = 1.0 / (self.e[None, :, None] + lambdas[:, None, :])  # (K, r, D)
-        w = np.matmul(self.m[None], inv * self.b[None])  # (K, P, D), BLAS
-        bias = self.y_mean[None, :] - np.matmul(self.x_mean, w)
-        dof = 1.0 + np.sum(self.e[None, :, None] * inv, axis=1)
-        return w, bias, dof
-
-
-def _ridge_basis(x: np.ndarray, y: np.ndarray, *, primal: bool = False) -> _Basis:
-    """One eigendecomposition that gives the centred ridge solution for any λ.
-
-    With ``X_c = X − x̄`` and ``Y_c = Y − ȳ``, decompose the smaller Gram matrix:
-    for ``n <= P`` the kernel ``X_c X_cᵀ = U diag(e) Uᵀ`` (dual form, ``W(λ) =
-    X_cᵀ U diag(1/(e+λ)) Uᵀ Y_c``), otherwise (or with ``primal``) ``X_cᵀ X_c =
-    V diag(e) Vᵀ`` (``W(λ) = V diag(1/(e+λ)) Vᵀ X_cᵀ Y_c``). Neither divides by a
-    singular value, so rank-deficient designs (constant channels, collinear lags)
-    are exact for every ``λ > 0``.
-    """
-    x_mean, y_mean = x.mean(axis=0), y.mean(axis=0)
-    xc, yc = x - x_mean, y - y_mean
-    if xc.shape[0] <= xc.shape[1] and not primal:
-        e, u = np.linalg.eigh(xc @ xc.T)
-        m, b = xc.T @ u, u.T @ yc
-    else:
-        e, m = np.linalg.eigh(xc.T @ xc)
-        b = m.T @ (xc.T @ yc)
-    return _Basis(x_mean, y_mean, np.maximum(e, 0.0), m, b)
-
-
-def _as_penalties(lambdas: np.ndarray, d: int) -> np.ndarray:
-    lam = np.asarray(lambdas, dtype=float)
-    return np.broadcast_to(lam[:, None], (lam.shape[0], d)) if lam.ndim == 1 else lam
-
-
-def ridge_path(
-    x: np.ndarray, y: np.ndarray, lambdas: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ridge weights with an unpenalised bias for every penalty, from one eigh.
-
-    Centring removes the bias from the penalty: ``W(λ) = (X_cᵀX_c + λI)⁻¹X_cᵀY_c``
-    (computed as in :func:`_ridge_basis`) and ``b(λ) = ȳ − x̄ᵀW(λ)`` minimise
-    ``‖Y − XW − 1bᵀ‖² + λ‖W‖²`` (column ``d`` with its own ``λ_d`` when
-    ``lambdas`` is ``(K, D)``).
-
-    Args:
-        x: regressors ``(n, P)`` (no bias column).
-        y: targets ``(n, D)``.
-        lambdas: penalties ``(K,)`` shared by the outputs, or ``(K, D)``; > 0.
-
-    Returns:
-        ``W (K, P, D)``, ``b (K, D)`` and the effective degrees of freedom
-        ``ν (K, D) = 1 + Σ e/(e + λ)`` (trace of the hat matrix, bias included).
-    """
-    return _ridge_basis(x, y).weights(_as_penalties(lambdas, y.shape[1]))
-
-
-# ------------------------------------------------------------------ stability
-
-#: a chosen model's companion matrix may have spectral radius up to 1 + this: a
-#: sine (or a walking cycle) needs roots on the unit circle, which a fit puts a
-#: hair either side; a mode of radius 1.001 grows at most e-fold in 1000 steps
-STABILITY_TOLERANCE = 1e-3
-#: companion matrices up to this size get a dense eigendecomposition; larger ones
-#: (20 lags of 62 channels: 1240) the few largest eigenvalues by Arnoldi
-_DENSE_EIG = 256
-
-
-def companion_matrix(w: np.ndarray, lag_y: int, d_y: int) -> np.ndarray:
-    r"""The companion matrix of the autoregressive part of a linear AR/ARX model.
-
-    The outputs follow ``y_t = Σ_l A_lᵀ y_{t−l} + (control and bias terms)`` with
-    ``A_l = w[(l−1)·D_y : l·D_y]``; in the state ``s_t = [y_t, y_{t−1}, …,
-    y_{t−L_y+1}]`` that is ``s_t = C s_{t−1} + …`` with
-
-    .. math::
-
-        C = \begin{bmatrix} A_1^\top & A_2^\top & \cdots & A_{L_y}^\top\\
-        I & & & 0\\ & \ddots & & \vdots\\ & & I & 0\end{bmatrix}.
-
-    The free simulation is bounded for bounded controls iff every eigenvalue of
-    ``C`` lies inside the unit circle.
-
-    Args:
-        w: weights ``(P, D_y)`` with the output lags first, most recent first, as
-            :func:`~rgp_zoo.data.windows.narx_windows` lays them out (the control
-            rows and a bias row after them, if any, are ignored).
-        lag_y: ``L_y >= 1``.
-        d_y: ``D_y``.
-
-    Returns:
-        ``C (L_y·D_y, L_y·D_y)``.
-    """
-    n = lag_y * d_y
-    c = np.zeros((n, n), dtype=np.result_type(w, np.float64))
-    c[:d_y] = np.asarray(w)[:n].T
-    c[d_y:, : n - d_y] = np.eye(n - d_y)
-    return c
-
-
-def spectral_radius(w: np.ndarray, lag_y: int, d_y: int) -> float:
-    """Largest eigenvalue modulus of :func:`companion_matrix` ``(w, lag_y, d_y)``.
-
-    Dense (``numpy.linalg.eigvals``) up to :data:`_DENSE_EIG` states; above, the
-    six largest-modulus eigenvalues by implicitly restarted Arnoldi (ARPACK,
-    ``scipy.sparse.linalg.eigs``) on the companion map ``s ↦ [Wᵀs, s_{:−D}]``,
-    ``O(L_y D_y²)`` per product instead of ``O((L_y D_y)³)`` (a 1240-state
-    eigendecomposition is seconds, the Arnoldi a fraction of one), with a fixed
-    start vector (deterministic) and the dense solve if it does not converge.
-
-    Args:
-        w: weights ``(P, D_y)`` as for :func:`companion_matrix`.
-        lag_y: ``L_y >= 1``.
-        d_y: ``D_y``.
-
-    Returns:
-        ``max |eig(C)|``.
-    """
-    n = lag_y * d_y
-    if n <= _DENSE_EIG:
-        return float(np.max(np.abs(np.linalg.eigvals(companion_matrix(w, lag_y, d_y)))))
-    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigs
-
-    a = np.asarray(w, dtype=np.float64)[:n]  # (n, D)
-
-    def step(s: np.ndarray) -> np.ndarray:
-        s = s.reshape(n)
-        return np.concatenate([a.T @ s, s[: n - d_y]])
-
-    v0 = np.random.default_rng(0).standard_normal(n)
-    try:
-        vals = eigs(
-            LinearOperator((n, n), matvec=step, dtype=np.float64),
-            k=6,
-            which="LM",
-            ncv=min(n - 1, 64),
-            tol=1e-10,
-            v0=v0,
-            maxiter=50 * n,
-            return_eigenvectors=False,
-        )
-    except ArpackNoConvergence:
-        vals = np.linalg.eigvals(companion_matrix(w, lag_y, d_y))
-    return float(np.max(np.abs(vals)))
-
-
-#: candidates simulated together by :func:`_mean_rollouts` (their weights, ~0.6 MB
-#: each for 20 lags of 62 channels, stay in cache for all steps; faster than
-#: streaming every candidate's weights through each step: ``docs/performance.md``,
-#: *Measurements behind the code*)
-_CHUNK = 4
-
-
-def _simulate(
-    w: jax.Array, b: jax.Array, y_init: jax.Array, u_windows: jax.Array
-) -> jax.Array:
-    """Noise-free simulation of B candidates, each with its own history.
-
-    Args:
-        w: weights ``(B, P, D)`` (``P = L_y·D + Q``).
-        b: biases ``(B, D)``.
-        y_init: output histories ``(B, L_y, D)``, most recent first.
-        u_windows: control windows ``(B, H, Q)`` (``Q = L_u·D_u``, may be 0).
-
-    Returns:
-        Mean paths ``(B, H, D)``.
-    """
-    n = w.shape[0]
-
-    def step(hist: jax.Array, u_win: jax.Array) -> tuple[jax.Array, jax.Array]:
-        x = jnp.concatenate([hist.reshape(n, -1), u_win], axis=1)  # (B, P)
-        y = jnp.einsum("bp,bpd->bd", x, w) + b
-        return jnp.concatenate([y[:, None], hist[:, :-1]], axis=1), y
-
-    _, ys = jax.lax.scan(step, y_init, jnp.swapaxes(u_windows, 0, 1))
-    return jnp.swapaxes(ys, 0, 1)
-
-
-@jax.jit
-def _mean_rollouts(
-    w: jax.Array, b: jax.Array, y_init: jax.Array, u_windows: jax.Array
-) -> jax.Array:
-    """:func:`_simulate` in chunks of :data:`_CHUNK` candidates (B a multiple)."""
-    n = w.shape[0] // _CHUNK
-
-    def chunks(z: jax.Array) -> jax.Array:
-        return z.reshape(n, _CHUNK, *z.shape[1:])
-
-    out = jax.lax.map(
-        lambda args: _simulate(*args), tuple(map(chunks, (w, b, y_init, u_windows)))
-    )
-    return out.reshape(-1, *out.shape[2:])
-
-
-@dataclass(frozen=True)
-class _HeldOut:
-    """One CV simulation: ``sequence`` simulated from step ``start`` for ``horizon``."""
-
-    sequence: Sequence
-    start: int
-    horizon: int
-
-
-@dataclass(frozen=True)
-class _Fold:
-    """Sequences to fit on and the simulations that score the fit."""
-
-    train: tuple[Sequence, ...]
-    held_out: tuple[_HeldOut, ...]
-
-
-def _cv_folds(train: SequenceBatch, config: RidgeARConfig) -> tuple[list[_Fold], bool]:
-    """Leave-one-sequence-out folds, or one validation split for ``N < 3``.
-
-    Returns:
-        The folds and whether it is the validation split.
-
-    Raises:
-        ~rgp_zoo.models.base.IncompatibleDataError: a sequence too short to seed
-            and score.
-    """
-    seed = config.cv_seed_length
-
-    def horizon(steps: int) -> int:
-        return steps if config.cv_horizon is None else min(steps, config.cv_horizon)
-
-    seqs = list(train)
-    if len(seqs) >= MIN_LOO_SEQUENCES:
-        for s in seqs:
-            if s.T <= seed:
-                raise IncompatibleDataError(
-                    f"ridge_ar's leave-one-out CV seeds each held-out sequence with "
-                    f"cv_seed_length={seed} frames; sequence {s.name!r} has only "
-                    f"T={s.T}"
-                )
-        folds = [
-            _Fold(
-                tuple(seqs[:i] + seqs[i + 1 :]),
-                (_HeldOut(s, seed, horizon(s.T - seed)),),
-            )
-            for i, s in enumerate(seqs)
-        ]
-        return folds, False
-    fits, held = [], []
-    for s in seqs:
-        n_val = max(1, round(config.validation_fraction * s.T))
-        start = s.T - n_val
-        if start < seed + 1:
-            raise IncompatibleDataError(
-                f"ridge_ar's validation split holds back the last {n_val} of "
-                f"sequence {s.name!r}'s T={s.T} steps, leaving {start} before it: "
-                f"fewer than cv_seed_length + 1 = {seed + 1} to seed and fit"
-            )
-        fits.append(s.slice(0, start))
-        held.append(_HeldOut(s, start, horizon(n_val)))
-    return [_Fold(tuple(fits), tuple(held))], True
-
-
-def _windows(seqs: tuple[Sequence, ...], lag_y: int, lag_u: int):  # noqa: ANN202
-    """Stacked :func:`narx_windows`, skipping sequences too short for the lags."""
-    parts = [
-        narx_windows(s, lag_y, lag_u)
-        for s in seqs
-        if first_target_index(lag_y, lag_u) < s.T
-    ]
-    if not parts:
-        raise WindowError(
-            f"no training sequence is long enough for lags L_y={lag_y}, L_u={lag_u}"
-        )
-    xs, ys = zip(*parts, strict=True)
-    return (
-        np.concatenate(xs).astype(np.float64),
-        np.concatenate(ys).astype(np.float64),
-    )
-
-
-def _simulation_inputs(h: _HeldOut, lag_y: int, lag_u: int, h_max: int):  # noqa: ANN202
-    """History ``(L_y, D)``, control windows ``(h_max, Q)`` (zero-padded), truth."""
-    s = h.sequence
-    y_init = s.y[h.start - lag_y : h.start][::-1]
-    if lag_u > 0:
-        t_index = np.arange(h.start, h.start + h.horizon)
-        u_win = lag_stack(np.asarray(s.u), lag_u, 0, t_index)
-    else:
-        u_win = np.zeros((h.horizon, 0))
-    u_win = np.pad(u_win, ((0, h_max - h.horizon), (0, 0)))
-    return y_init, u_win, s.y[h.start : h.start + h.horizon]
-
-
-def _pad_lags(
-    w: np.ndarray, lags: tuple[int, int], padded: tuple[int, int], dims: tuple[int, int]
-) -> np.ndarray:
-    """Weights ``(…, P, D)`` of lags ``(L_y, L_u)`` laid out for larger lags.
-
-    Zero rows for the extra lags: the same model, in a shape shared by the grid.
-    """
-    (ly, lu), (ly_pad, lu_pad), (d_y, d_u) = lags, padded, dims
-    if (ly, lu) == (ly_pad, lu_pad):
-        return w
-    lead, d = w.shape[:-2], w.shape[-1]
-    return np.concatenate(
-        [
-            w[..., : ly * d_y, :],
-            np.zeros((*lead, (ly_pad - ly) * d_y, d)),
-            w[..., ly * d_y :, :],
-            np.zeros((*lead, (lu_pad - lu) * d_u, d)),
-        ],
-        axis=-2,
-    )
-
-
-def _simulated_lags(
-    lags: tuple[int, int], largest: tuple[int, int], dims: tuple[int, int]
-) -> tuple[int, int]:
-    """The lags a candidate's CV simulation is laid out for (:func:`_pad_lags`).
-
-    Each distinct layout compiles its own simulation (~0.3 s). A small model
-    (at most :data:`_SMALL_MODEL` weights at the largest lags) is simulated at the
-    largest lags, one layout for the whole grid; a larger one at the next multiple
-    of 4 of each lag (capped by the largest), so that a grid of 20 lags of 62
-    channels compiles 5 simulations instead of 20 for ~14 % more arithmetic.
-    """
-    (d_y, d_u) = dims
-    if (largest[0] * d_y + largest[1] * d_u) * d_y <= _SMALL_MODEL:
-        return largest
-
-    def bucket(lag: int, top: int) -> int:
-        return max(lag, min(-(-lag // 4) * 4, top))
-
-    return bucket(lags[0], largest[0]), bucket(lags[1], largest[1])
-
-
-def _cv_errors(
-    folds: list[_Fold],
-    candidates: list[tuple[np.ndarray, np.ndarray]],
-    lag_y: int,
-    lag_u: int,
-) -> np.ndarray:
-    """Free-simulation MSE per output ``(J, K, D)`` of every held-out simulation.
-
-    Args:
-        folds: the CV folds.
-        candidates: per fold, K models' weights ``(K, P, D)`` and biases ``(K, D)``
-            (fitted on the fold's training part), laid out for these lags.
-        lag_y: the output lags of the weights' layout.
-        lag_u: the control lags of the weights' layout.
-
-    Returns:
-        Squared error averaged over each simulation's steps; ``+inf`` where the
-        output's simulated values are not all finite.
-    """
-    k = candidates[0][0].shape[0]
-    h_max = max(h.horizon for f in folds for h in f.held_out)
-    ws, bs, inits, us, truths = [], [], [], [], []
-    for fold, (w, b) in zip(folds, candidates, strict=True):
-        for h in fold.held_out:
-            y_init, u_win, truth = _simulation_inputs(h, lag_y, lag_u, h_max)
-            ws.append(w)
-            bs.append(b)
-            inits.append(np.broadcast_to(y_init, (k, *y_init.shape)))
-            us.append(np.broadcast_to(u_win, (k, *u_win.shape)))
-            truths.append(truth)
-    arrays = [np.concatenate(z) for z in (ws, bs, inits, us)]
-    n = arrays[0].shape[0]
-    pad = -n % _CHUNK  # repeat the last candidate to fill the last chunk
-    arrays = [np.concatenate([z, np.repeat(z[-1:], pad, axis=0)]) for z in arrays]
-    paths = np.asarray(_mean_rollouts(*(jnp.asarray(z) for z in arrays)))
-    paths = paths[:n].reshape(len(truths), k, h_max, -1)
-    errors = np.empty((len(truths), k, paths.shape[-1]))
-    with np.errstate(all="ignore"):
-        for j, truth in enumerate(truths):
-            err = np.mean((paths[j, :, : truth.shape[0]] - truth[None]) ** 2, axis=1)
-            errors[j] = np.where(np.isfinite(err), err, np.inf)
-    return errors
-
-
-def _ranked_candidates(score: np.ndarray, po_score: np.ndarray | None) -> np.ndarray:
-    """Candidate indices by CV score, best first (the order the guard tries them).
-
-    Index ``i < G·K`` is the shared-penalty candidate ``divmod(i, K)`` of ``score
-    (G, K)``; ``G·K + g`` the per-output combination of lag ``g`` (``po_score
-    (G,)``). The sort is stable, so ties keep that order: the first candidate is
-    the shared argmin unless a per-output score is strictly lower, the choice
-    without the guard.
-    """
-    keys = score.ravel()
-    if po_score is not None:
-        keys = np.concatenate([keys, po_score])
-    return np.argsort(keys, kind="stable")
-
-
 # ------------------------------------------------------------------ architecture
 
 
@@ -750,123 +348,28 @@ class RidgeAR(Architecture):
         """
         start = time.perf_counter()
         self.check_data(train, config)
-        folds, validation_split = _cv_folds(train, config)
-        d, d_u = train.D_y, train.D_u
+        folds, validation_split = cv_folds(
+            train,
+            seed_length=config.cv_seed_length,
+            horizon=config.cv_horizon,
+            validation_fraction=config.validation_fraction,
+        )
         grid = self.candidate_lags(train, config)
-        largest = (max(ly for ly, _ in grid), max(lu for _, lu in grid))
         lambdas = config.lambdas
-        shared = _as_penalties(lambdas, d)
-        table, po_lambda, po_candidates = [], [], [[] for _ in folds]
-        for ly, lu in grid:
-            bases = [_ridge_basis(*_windows(f.train, ly, lu)) for f in folds]
-            sim = _simulated_lags((ly, lu), largest, (d, d_u))
-            candidates = [
-                (_pad_lags(w, (ly, lu), sim, (d, d_u)), b)
-                for w, b, _ in (basis.weights(shared) for basis in bases)
-            ]
-            err = _cv_errors(folds, candidates, *sim)  # (J, K, D)
-            table.append(err.mean(axis=2))
-            if config.per_output_lambda:
-                # each output's best penalty with the others at the same one; the
-                # coupled simulation of that combination is what is scored
-                lam_d = lambdas[np.argmin(err.mean(axis=0), axis=0)]  # (D,)
-                po_lambda.append(lam_d)
-                for i, basis in enumerate(bases):
-                    w, b, _ = basis.weights(lam_d[None])
-                    po_candidates[i].append(
-                        (_pad_lags(w, (ly, lu), largest, (d, d_u)), b)
-                    )
-        table = np.stack(table)  # (G, J, K)
-        score = table.mean(axis=1)  # (G, K); +inf where a held-out one diverged
-        po_score = None
-        if config.per_output_lambda:
-            # one simulation batch for every lag's combination (padded lags)
-            stacked = [
-                (np.concatenate([w for w, _ in c]), np.concatenate([b for _, b in c]))
-                for c in po_candidates
-            ]
-            po_table = _cv_errors(folds, stacked, *largest).mean(axis=2)  # (J, G)
-            po_score = po_table.mean(axis=0)  # (G,)
-
-        # the stability guard: best CV score first, the first whose refit is stable
-        n_shared = score.size
-        rejected: list[tuple[int, int, float, float]] = []  # (g, k, ρ, CV score)
-        chosen, cache = None, None
-        for i in _ranked_candidates(score, po_score):
-            g, k = divmod(i, lambdas.size) if i < n_shared else (i - n_shared, -1)
-            best = float(score[g, k] if k >= 0 else po_score[g])
-            if not math.isfinite(best):
-                break
-            lag_y, lag_u = grid[g]
-            if cache is None or cache[0] != g:
-                cache = None  # the previous lag's windows and basis are freed first
-                x, y = _windows(tuple(train), lag_y, lag_u)
-                basis = _ridge_basis(x, y, primal=True)  # the posterior needs all V
-                cache = (g, x, y, basis)
-            _, x, y, basis = cache
-            lam = shared[k] if k >= 0 else po_lambda[g]
-            w, b, dof = basis.weights(np.asarray(lam)[None])
-            radius = spectral_radius(w[0], lag_y, d)
-            if not config.stability_guard or radius <= 1.0 + STABILITY_TOLERANCE:
-                chosen = (g, k, lam, radius)
-                break
-            rejected.append((g, k, radius, best))
-        if chosen is None:
-            stable = (
-                f" and stable (spectral radius <= 1 + {STABILITY_TOLERANCE:g}) when "
-                f"refitted on all training sequences ({len(rejected)} unstable)"
-                if config.stability_guard
-                else ""
-            )
-            raise FloatingPointError(
-                f"ridge_ar: no (lag, λ) candidate is finite in its CV simulation"
-                f"{stable}; lags {grid}, λ in [{lambdas[0]:g}, {lambdas[-1]:g}]"
-            )
-        g, k, lam, radius = chosen
-        per_output_chosen = k < 0
-        lag_y, lag_u = grid[g]
-
-        mu = np.concatenate([w[0], b[0][None]], axis=0)  # (P+1, D)
-        resid = y - x @ w[0] - b[0]
-        n = x.shape[0]
-        noise_var = np.maximum(
-            np.sum(resid**2, axis=0) / np.maximum(n - dof[0], 1.0), _MIN_NOISE_VAR
+        cv = score_candidates(
+            folds,
+            grid,
+            lambdas,
+            (train.D_y, train.D_u),
+            per_output=config.per_output_lambda,
+        )
+        choice = select_candidate(
+            train, grid, lambdas, cv, stability_guard=config.stability_guard
         )
         extras = {
-            "w_mean": mu,
-            "noise_var": noise_var,
-            "dof": dof[0],
-            "posterior_basis": basis.m,
-            "posterior_eig": basis.e,
-            "x_mean": basis.x_mean,
-            "y_mean": basis.y_mean,
-            "n_windows": np.asarray(n),
-            "lag_y": np.asarray(lag_y),
-            "lag_u": np.asarray(lag_u),
-            "lambda": np.array(lam, dtype=float),
-            "d_y": np.asarray(d),
-            "d_u": np.asarray(d_u if lag_u > 0 else 0),
-            "cv_lag_y": np.asarray([ly for ly, _ in grid]),
-            "cv_lag_u": np.asarray([lu for _, lu in grid]),
-            "cv_lambda": lambdas,
-            "cv_score": score,
-            "cv_sequence_score": table,
-            "cv_validation_split": np.asarray(int(validation_split)),
-            "spectral_radius": np.asarray(radius),
-            "unstable_lag_y": np.asarray([grid[r[0]][0] for r in rejected], dtype=int),
-            "unstable_lag_u": np.asarray([grid[r[0]][1] for r in rejected], dtype=int),
-            "unstable_per_output": np.asarray([r[1] < 0 for r in rejected], dtype=int),
-            "unstable_lambda": np.asarray(
-                [shared[r[1]] if r[1] >= 0 else po_lambda[r[0]] for r in rejected],
-                dtype=float,
-            ).reshape(-1, d),
-            "unstable_radius": np.asarray([r[2] for r in rejected], dtype=float),
-            "unstable_cv_score": np.asarray([r[3] for r in rejected], dtype=float),
+            **_posterior_extras(choice),
+            **_selection_extras(choice, train, grid, lambdas, cv, validation_split),
         }
-        if config.per_output_lambda:
-            extras["cv_lambda_per_output"] = np.stack(po_lambda)
-            extras["cv_score_per_output"] = po_score
-            extras["cv_per_output_chosen"] = np.asarray(int(per_output_chosen))
         return FittedModel(
             architecture=self.name,
             config=config,
@@ -937,3 +440,66 @@ class RidgeAR(Architecture):
             seed_length=seed_length,
             sequence_name=sequence.name,
         )
+
+
+# ------------------------------------------------------------------ fit steps
+
+
+def _posterior_extras(choice: Selection) -> dict[str, np.ndarray]:
+    """The model and its Bayesian-ridge posterior (see :meth:`RidgeAR.fit`)."""
+    x, y, w, b, basis = choice.x, choice.y, choice.w, choice.b, choice.basis
+    mu = np.concatenate([w, b[None]], axis=0)  # (P+1, D)
+    resid = y - x @ w - b
+    n = x.shape[0]
+    noise_var = np.maximum(
+        np.sum(resid**2, axis=0) / np.maximum(n - choice.dof, 1.0), _MIN_NOISE_VAR
+    )
+    return {
+        "w_mean": mu,
+        "noise_var": noise_var,
+        "dof": choice.dof,
+        "posterior_basis": basis.m,
+        "posterior_eig": basis.e,
+        "x_mean": basis.x_mean,
+        "y_mean": basis.y_mean,
+        "n_windows": np.asarray(n),
+    }
+
+
+def _selection_extras(
+    choice: Selection,
+    train: SequenceBatch,
+    grid: list[tuple[int, int]],
+    lambdas: np.ndarray,
+    cv: CVScores,
+    validation_split: bool,
+) -> dict[str, np.ndarray]:
+    """The chosen lags and penalties, the CV table and the guard's record."""
+    rejected = choice.rejected
+    extras = {
+        "lag_y": np.asarray(choice.lag_y),
+        "lag_u": np.asarray(choice.lag_u),
+        "lambda": np.array(choice.lam, dtype=float),
+        "d_y": np.asarray(train.D_y),
+        "d_u": np.asarray(train.D_u if choice.lag_u > 0 else 0),
+        "cv_lag_y": np.asarray([ly for ly, _ in grid]),
+        "cv_lag_u": np.asarray([lu for _, lu in grid]),
+        "cv_lambda": lambdas,
+        "cv_score": cv.score,
+        "cv_sequence_score": cv.sequence_score,
+        "cv_validation_split": np.asarray(int(validation_split)),
+        "spectral_radius": np.asarray(choice.radius),
+        "unstable_lag_y": np.asarray([r.lag_y for r in rejected], dtype=int),
+        "unstable_lag_u": np.asarray([r.lag_u for r in rejected], dtype=int),
+        "unstable_per_output": np.asarray([r.per_output for r in rejected], dtype=int),
+        "unstable_lambda": np.asarray(
+            [r.lam for r in rejected], dtype=float
+        ).reshape(-1, train.D_y),
+        "unstable_radius": np.asarray([r.radius for r in rejected], dtype=float),
+        "unstable_cv_score": np.asarray([r.cv_score for r in rejected], dtype=float),
+    }
+    if cv.lambda_per_output is not None:
+        extras["cv_lambda_per_output"] = cv.lambda_per_output
+        extras["cv_score_per_output"] = cv.score_per_output
+        extras["cv_per_output_chosen"] = np.asarray(int(choice.per_output))
+    return extras
