@@ -351,7 +351,7 @@ _CODE_MEASUREMENTS = [
     "one layer's operations whatever the number of layers (about 100 fused "
     "kernels). The loop of per-joint layers took 11.7-13.6 s to compile at the "
     "thesis sizes (M = 100, L = 20, 328 windows, float64).",
-    "- `rgp_zoo.models.latent_rgp` windows: building the lagged windows as one "
+    "- `rgp_zoo.models.latent_windows`: building the lagged windows as one "
     "operation instead of `lags` slices and a concatenation removed, with their "
     "transposes, 125 of the 900 fused kernels of the latent RGP's step and about "
     "2 s of its compile time.",

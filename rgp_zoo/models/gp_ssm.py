@@ -91,7 +91,7 @@ from rgp_zoo.models.base import (
     IncompatibleDataError,
     SVIArchitecture,
 )
-from rgp_zoo.models.latent_rgp import layer_init_params
+from rgp_zoo.models.latent_layers import layer_init_params
 from rgp_zoo.models.recognition import (
     EncoderConfig,
     apply_window_encoder,
