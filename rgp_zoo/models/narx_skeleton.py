@@ -47,10 +47,12 @@ expected log-likelihood: under q(f) for the ``analytic`` estimator, the default
 here, under ``p(f | u)`` for ``sampled_u``). :meth:`SkeletonNARX.joint_params`
 gives each joint's values under GP-NARX's names, by joint.
 
-Prediction is free simulation with a ``lax.scan`` over time. Inside one step the
-joints are updated in topological (depth-first) order, so a child's control
-window holds its parent's value *predicted at that step* — the cascade down the
-skeleton tree; the control ``u`` is the test sequence's (the true root delta).
+Prediction is free simulation with a ``lax.scan`` over time
+(:mod:`rgp_zoo.models.skeleton_rollout`). Inside one step the joints are updated in
+topological (depth-first) order (:mod:`rgp_zoo.models.skeleton_joints`), so a
+child's control window holds its parent's value *predicted at that step* — the
+cascade down the skeleton tree; the control ``u`` is the test sequence's (the true
+root delta).
 
 Cost per SVI step: :math:`O(J (M B D_{in} + M^2 B + M^3 + P M B))` for J joints
 (29 for CMU) at the padded widths; a rollout step costs
@@ -74,7 +76,7 @@ import dataclasses
 from collections.abc import Iterator, Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
-from functools import lru_cache, partial
+from functools import lru_cache
 from typing import Any
 
 import jax
@@ -83,7 +85,6 @@ import numpy as np
 import numpyro
 
 from rgp_zoo.core.prediction import Prediction
-from rgp_zoo.data.mocap.hierarchy import CMU_HIERARCHY
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
 from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
@@ -105,10 +106,19 @@ from rgp_zoo.models.base import (
     IncompatibleDataError,
     SVIArchitecture,
 )
-from rgp_zoo.models.rollout import check_seed_window, control_windows, narx_rollout
+from rgp_zoo.models.rollout import check_seed_window, control_windows
+from rgp_zoo.models.skeleton_joints import (
+    HIERARCHIES,
+    Hierarchy,
+    JointStructure,
+    check_hierarchy,
+    joint_structure,
+)
+from rgp_zoo.models.skeleton_rollout import HORIZON_BUCKET, RolloutPlan, simulate
 
 __all__ = [
     "COUPLINGS",
+    "HIERARCHIES",
     "Config",
     "JointStructure",
     "SkeletonNARX",
@@ -116,13 +126,6 @@ __all__ = [
 ]
 
 COUPLINGS = ("independent", "parent", "parent_and_root")
-
-#: named hierarchies: ``"cmu"`` (:data:`~rgp_zoo.data.mocap.hierarchy.CMU_HIERARCHY`),
-#: ``"chain"`` (each joint's parent is the joint before it in channel order) and
-#: ``"flat"`` (no parents)
-HIERARCHIES = ("cmu", "chain", "flat")
-
-Hierarchy = str | tuple[tuple[str, str], ...]
 
 #: The joints' layer by default: the thesis's M = 100 and (effectively) diagonal
 #: q(u), with the closed-form expected log-likelihood (``sampled_u`` works too:
@@ -132,48 +135,6 @@ DEFAULT_GP = SparseGPConfig(
     num_inducing=100, q_family="mean_field", estimator="analytic"
 )
 
-
-def _check_hierarchy(hierarchy: Any) -> Hierarchy:
-    """Validate a ``hierarchy`` value and return it in canonical (hashable) form."""
-    if isinstance(hierarchy, str):
-        if hierarchy not in HIERARCHIES:
-            raise ConfigError(
-                f"unknown hierarchy {hierarchy!r}; valid: {list(HIERARCHIES)} or a "
-                "tuple of (bone, parent) pairs"
-            )
-        return hierarchy
-    try:
-        pairs = tuple(tuple(p) for p in hierarchy)
-    except TypeError:
-        raise ConfigError(
-            f"hierarchy must be a name {list(HIERARCHIES)} or a tuple of (bone, "
-            f"parent) pairs, got {hierarchy!r}"
-        ) from None
-    parent_of: dict[str, str] = {}
-    for i, pair in enumerate(pairs):
-        if len(pair) != 2 or not all(isinstance(n, str) and n for n in pair):
-            raise ConfigError(
-                f"hierarchy entry {i} must be a (bone, parent) pair of non-empty "
-                f"strings, got {pair!r}"
-            )
-        child, parent = pair
-        if child == parent:
-            raise ConfigError(f"hierarchy entry {i}: bone {child!r} is its own parent")
-        if child in parent_of:
-            raise ConfigError(
-                f"hierarchy entry {i}: bone {child!r} has two parents "
-                f"({parent_of[child]!r} and {parent!r})"
-            )
-        parent_of[child] = parent
-    for start in parent_of:
-        seen, node = [start], start
-        while node in parent_of:
-            node = parent_of[node]
-            if node in seen:
-                cycle = " -> ".join([*seen[seen.index(node):], node])
-                raise ConfigError(f"hierarchy has a cycle: {cycle}")
-            seen.append(node)
-    return pairs
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -240,7 +201,7 @@ class Config:
                 raise ConfigError(f"{name} must be a positive variance, got {value}")
         if not (np.isfinite(self.min_noise) and self.min_noise >= 0):
             raise ConfigError(f"min_noise must be >= 0, got {self.min_noise}")
-        object.__setattr__(self, "hierarchy", _check_hierarchy(self.hierarchy))
+        object.__setattr__(self, "hierarchy", check_hierarchy(self.hierarchy))
         check_stackable(self.gp, "gp_narx_skeleton")
         if int(self.stacks) < 1:
             raise ConfigError(f"stacks must be >= 1, got {self.stacks}")
@@ -254,101 +215,6 @@ class Config:
     def history(self) -> int:
         """Frames of past outputs a step needs: ``max(L_y, L_u − 1)``."""
         return max(self.lag_y, self.lag_u - 1)
-
-
-# ----------------------------------------------------------------------------------
-# joint structure
-# ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class JointStructure:
-    """The joints of a channel layout, in topological (depth-first) order.
-
-    Attributes:
-        names: joint names; parents come before their children.
-        channels: the channel indices (columns of ``y``) of each joint.
-        parents: index into ``names`` of each joint's parent (-1 for a root).
-    """
-
-    names: tuple[str, ...]
-    channels: tuple[tuple[int, ...], ...]
-    parents: tuple[int, ...]
-
-    @property
-    def n_joints(self) -> int:
-        """J."""
-        return len(self.names)
-
-    def parent_name(self, joint: str) -> str | None:
-        """The parent joint of ``joint`` (``None`` for a root)."""
-        p = self.parents[self.names.index(joint)]
-        return None if p < 0 else self.names[p]
-
-
-def _joint_of(channel: str) -> str:
-    return channel.split(".", 1)[0]
-
-
-def joint_structure(y_names: SequenceABC[str], hierarchy: Hierarchy) -> JointStructure:
-    """Group channels into joints and order them parents-first.
-
-    Args:
-        y_names: channel names; ``"bone.dof"`` belongs to joint ``bone``, a name
-            without a dot is a joint of its own.
-        hierarchy: a validated :attr:`Config.hierarchy`.
-
-    Returns:
-        The joints in depth-first order from the roots (roots, and the children of
-        each joint, in order of their first channel).
-
-    Raises:
-        IncompatibleDataError: a joint the named/explicit hierarchy does not know.
-    """
-    hierarchy = _check_hierarchy(hierarchy)
-    first_seen: dict[str, list[int]] = {}
-    for i, name in enumerate(y_names):
-        first_seen.setdefault(_joint_of(name), []).append(i)
-    joints = list(first_seen)
-    present = set(joints)
-    if hierarchy == "flat":
-        parent = {j: None for j in joints}
-    elif hierarchy == "chain":
-        parent = {j: (joints[k - 1] if k else None) for k, j in enumerate(joints)}
-    else:
-        table = dict(CMU_HIERARCHY) if hierarchy == "cmu" else dict(hierarchy)
-        known = set(table) | set(table.values())
-        unknown = [j for j in joints if j not in known]
-        if unknown:
-            what = "the CMU skeleton" if hierarchy == "cmu" else "the hierarchy pairs"
-            example = y_names[first_seen[unknown[0]][0]]
-            raise IncompatibleDataError(
-                f"joint(s) {unknown} (from channel names like {example!r}) "
-                f"are not in {what}; use hierarchy='chain' or 'flat' for data "
-                "that is not CMU motion capture, or list (bone, parent) pairs"
-            )
-        parent = {}
-        for j in joints:
-            node = table.get(j)
-            while node is not None and node not in present:
-                node = table.get(node)
-            parent[j] = node
-    children: dict[str | None, list[str]] = {}
-    for j in joints:  # channel order
-        children.setdefault(parent[j], []).append(j)
-    order: list[str] = []
-
-    def visit(j: str) -> None:
-        order.append(j)
-        for c in children.get(j, ()):
-            visit(c)
-
-    for root in children.get(None, ()):
-        visit(root)
-    index = {j: k for k, j in enumerate(order)}
-    return JointStructure(
-        names=tuple(order),
-        channels=tuple(tuple(first_seen[j]) for j in order),
-        parents=tuple(-1 if parent[j] is None else index[parent[j]] for j in order),
-    )
 
 
 # ----------------------------------------------------------------------------------
@@ -386,8 +252,12 @@ def _stack_layout(data: Mapping[str, Any], s: int) -> StackLayout:
 def _stack_windows(
     data: Mapping[str, Any], s: int
 ) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """Stack s's joints in order: ``(j, windows (N, D^j_in), targets (N, P_j))``,
-    ``j`` the joint's index in the topological order (views of ``data``)."""
+    """Stack s's joints in order, as views of ``data``.
+
+    Yields:
+        ``(j, windows (N, D^j_in), targets (N, P_j))``, ``j`` the joint's index in
+        the topological order.
+    """
     layout = _stack_layout(data, s)
     X, Y = np.asarray(data[f"X/{s}"]), np.asarray(data[f"Y/{s}"])
     for k, j in enumerate(np.asarray(data[f"members/{s}"])):
@@ -439,7 +309,7 @@ class SkeletonNARX(SVIArchitecture):
 
     def layout(self, st: JointStructure, config: Config, d_u: int) -> StackLayout:
         """The joints' widths: ``D^j_in = L_y P_j + L_u (P_π(j) + D_u)`` as coupled."""
-        plan = _Plan.build(st, config, sum(map(len, st.channels)), d_u)
+        plan = _rollout_plan(st, config, sum(map(len, st.channels)), d_u)
         inputs = []
         for j, ch in enumerate(st.channels):
             control = (len(st.channels[plan.parents[j]]) if plan.parents[j] >= 0 else 0)
@@ -488,7 +358,8 @@ class SkeletonNARX(SVIArchitecture):
             for seq in train:
                 ctrl = self._control(seq, st, j, config)
                 sub = Sequence(seq.y[:, list(st.channels[j])], ctrl, name=seq.name)
-                x, y = narx_windows(sub, config.lag_y, 0 if ctrl is None else config.lag_u)
+                lag_u = 0 if ctrl is None else config.lag_u
+                x, y = narx_windows(sub, config.lag_y, lag_u)
                 x_parts.append(x)
                 y_parts.append(y)
             xs.append(np.concatenate(x_parts, axis=0))
@@ -510,8 +381,10 @@ class SkeletonNARX(SVIArchitecture):
     def joint_windows(
         data: Mapping[str, np.ndarray], j: int
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Joint j's own windows ``(N, D^j_in)`` and targets ``(N, P_j)`` in ``data``
-        (j: its index in the topological order)."""
+        """Joint j's own windows ``(N, D^j_in)`` and targets ``(N, P_j)`` in ``data``.
+
+        ``j`` is the joint's index in the topological order.
+        """
         for s in range(_n_stacks(data)):
             for member, X, Y in _stack_windows(data, s):
                 if member == j:
@@ -565,7 +438,8 @@ class SkeletonNARX(SVIArchitecture):
                                        config.min_noise)
                 noise = jnp.where(out_mask, noise, 1.0)
                 Y = jnp.swapaxes(batch[f"Y/{s}"], 1, 2)  # (J_s, P_s, B)
-                # Σ E log N(y|f,σ²) = Σ log N(y|μ,σ²) − Σ_p Σ_t v_tp / 2σ_p², padding out
+                # Σ E log N(y|f,σ²) = Σ log N(y|μ,σ²) − Σ_p Σ_t v_tp / 2σ_p²,
+                # the padding left out
                 ell = gaussian_expected_log_lik(Y, f_mean, 0.0, noise[..., None])
                 total = (jnp.sum(jnp.where(out_mask[..., None], ell, 0.0))
                          - 0.5 * jnp.sum(jnp.where(out_mask, f_var_sum / noise, 0.0)))
@@ -583,8 +457,10 @@ class SkeletonNARX(SVIArchitecture):
         self, params: Mapping[str, np.ndarray], st: JointStructure, config: Config,
         d_u: int,
     ) -> dict[str, dict[str, np.ndarray]]:
-        """Each joint's parameters under GP-NARX's site names (``f/Z (M, D^j_in)``,
-        ``f/kernel/*``, ``f/q_*``, ``noise (P_j,)``), by joint name.
+        """Each joint's parameters under GP-NARX's site names, by joint name.
+
+        The names are ``f/Z (M, D^j_in)``, ``f/kernel/*``, ``f/q_*`` and ``noise
+        (P_j,)``.
 
         Args:
             params: a fit's constrained params: the stack's ``joints/...`` sites, or
@@ -622,8 +498,11 @@ class SkeletonNARX(SVIArchitecture):
         self, joints: Mapping[str, Mapping[str, np.ndarray]], st: JointStructure,
         config: Config, d_u: int,
     ) -> dict[str, np.ndarray]:
-        """The inverse of :meth:`joint_params`: per-joint GP-NARX params (by joint
-        name, GP-NARX's site names) as the stack's ``joints/...`` params."""
+        """The inverse of :meth:`joint_params`.
+
+        Per-joint GP-NARX params (by joint name, GP-NARX's site names) as the
+        stack's ``joints/...`` params.
+        """
         out: dict[str, np.ndarray] = {}
         for s, (members, sub) in enumerate(self._stack_layouts(st, config, d_u)):
             layers = [{k.removeprefix("f/"): np.asarray(v)
@@ -689,13 +568,13 @@ class SkeletonNARX(SVIArchitecture):
         )
         L = config.history
         seed_y = jnp.asarray(sequence.y[seed_length - L : seed_length])
-        plan = _Plan.build(st, config, sequence.D_y, sequence.D_u if lag_u else 0)
-        # run a horizon rounded up to a multiple of _HORIZON_BUCKET (controls padded
+        plan = _rollout_plan(st, config, sequence.D_y, sequence.D_u if lag_u else 0)
+        # run a horizon rounded up to a multiple of HORIZON_BUCKET (controls padded
         # by repeating the last window) so test sequences of similar lengths share
         # one compiled rollout; the extra steps are dropped
-        h_run = -(-h // _HORIZON_BUCKET) * _HORIZON_BUCKET
+        h_run = -(-h // HORIZON_BUCKET) * HORIZON_BUCKET
         u_run = np.concatenate([u_win, np.repeat(u_win[-1:], h_run - h, axis=0)])
-        sim = _simulate(plan, posts, alphas, noises, seed_y, jnp.asarray(u_run), k_roll)
+        sim = simulate(plan, posts, alphas, noises, seed_y, jnp.asarray(u_run), k_roll)
         sim = sim[:, :h]
         seed_part = np.broadcast_to(
             sequence.y[:seed_length], (num_paths, seed_length, sequence.D_y)
@@ -705,62 +584,17 @@ class SkeletonNARX(SVIArchitecture):
                           sequence_name=sequence.name)
 
 
-_HORIZON_BUCKET = 32
-
-
-@dataclass(frozen=True)
-class _Plan:
-    """Static (hashable) wiring of one rollout step."""
-
-    lag_y: int
-    lag_u: int
-    history: int
-    d_y: int
-    d_u: int
-    channels: tuple[tuple[int, ...], ...]
-    parents: tuple[int, ...]  # -1: no parent input
-    takes_u: tuple[bool, ...]
-
-    @classmethod
-    def build(cls, st: JointStructure, config: Config, d_y: int, d_u: int) -> _Plan:
-        coupled = config.uses_control
-        return cls(
-            lag_y=config.lag_y, lag_u=config.lag_u if coupled else 0,
-            history=config.history, d_y=d_y, d_u=d_u, channels=st.channels,
-            parents=tuple(p if coupled else -1 for p in st.parents),
-            takes_u=tuple(
-                coupled and (p < 0 or config.coupling == "parent_and_root")
-                for p in st.parents
-            ),
-        )
-
-
-@partial(jax.jit, static_argnums=0)
-def _simulate(plan: _Plan, posts, alphas, noises, seed_y, u_win, key):  # noqa: ANN001, ANN202
-    L, D, Lu = plan.history, plan.d_y, plan.lag_u
-    flat = np.concatenate([np.asarray(c) for c in plan.channels])
-    inverse = np.argsort(flat)  # joint-major draws -> channel order
-
-    def step(x, k, t):  # noqa: ANN001, ANN202
-        S = x.shape[0]
-        hist = x[:, : L * D].reshape(S, L, D)  # hist[:, i] = y_{t-1-i}
-        u = x[:, L * D :].reshape(S, Lu, plan.d_u) if plan.d_u else None
-        keys = jax.random.split(k, len(plan.channels))
-        drawn: list[jax.Array] = []
-        for j, ch in enumerate(plan.channels):
-            parts = [hist[:, : plan.lag_y][:, :, list(ch)].reshape(S, -1)]
-            ctrl = []
-            if plan.parents[j] >= 0:
-                p = plan.parents[j]
-                past = hist[:, : Lu - 1][:, :, list(plan.channels[p])]
-                ctrl.append(jnp.concatenate([drawn[p][:, None], past], axis=1))
-            if plan.takes_u[j]:
-                ctrl.append(u)
-            if ctrl:
-                parts.append(jnp.concatenate(ctrl, axis=-1).reshape(S, -1))
-            mean, var = posts[j].f_given_u(jnp.concatenate(parts, axis=-1), alphas[j])
-            eps = jax.random.normal(keys[j], mean.shape, dtype=mean.dtype)
-            drawn.append(mean + jnp.sqrt(var + noises[j]) * eps)
-        return jnp.concatenate(drawn, axis=-1)[:, inverse]
-
-    return narx_rollout(step, seed_y, u_win, key, alphas[0].shape[0])
+def _rollout_plan(
+    st: JointStructure, config: Config, d_y: int, d_u: int
+) -> RolloutPlan:
+    """The rollout's wiring of ``st`` under ``config``'s coupling."""
+    coupled = config.uses_control
+    return RolloutPlan(
+        lag_y=config.lag_y, lag_u=config.lag_u if coupled else 0,
+        history=config.history, d_y=d_y, d_u=d_u, channels=st.channels,
+        parents=tuple(p if coupled else -1 for p in st.parents),
+        takes_u=tuple(
+            coupled and (p < 0 or config.coupling == "parent_and_root")
+            for p in st.parents
+        ),
+    )
