@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
@@ -35,7 +34,8 @@ from rgp_zoo.models.ridge_cv import CVScores, ranked_candidates, stacked_windows
 __all__ = ["Rejected", "Selection", "select_candidate"]
 
 
-class Rejected(NamedTuple):
+@dataclass(frozen=True)
+class Rejected:
     """A better-scoring candidate the stability guard rejected.
 
     Attributes:
