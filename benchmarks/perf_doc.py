@@ -351,11 +351,11 @@ _CODE_MEASUREMENTS = [
     "one layer's operations whatever the number of layers (about 100 fused "
     "kernels). The loop of per-joint layers took 11.7-13.6 s to compile at the "
     "thesis sizes (M = 100, L = 20, 328 windows, float64).",
-    "- `rgp_zoo.models.latent_windows`: building the lagged windows as one "
+    "- `rgp_zoo.models.latent_rgp` windows: building the lagged windows as one "
     "operation instead of `lags` slices and a concatenation removed, with their "
     "transposes, 125 of the 900 fused kernels of the latent RGP's step and about "
     "2 s of its compile time.",
-    "- `rgp_zoo.models.ridge_cv`: simulating 4 candidates together, whose "
+    "- `rgp_zoo.models.ridge_ar`: simulating 4 candidates together, whose "
     "weights (about 0.6 MB each for 20 lags of 62 channels) stay in cache for "
     "all steps, ran 2.5x faster than streaming every candidate's weights "
     "through each step.",
