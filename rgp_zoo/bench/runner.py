@@ -281,66 +281,127 @@ def run_suite(
     """
     from rgp_zoo.bench import executors as ex
     from rgp_zoo.bench.provenance import check_clean_output, command_line, git_commit
-    from rgp_zoo.bench.summary import summary_context
 
     plan.raise_for_problems()
     registries = registries or Registries()
-    if timeout_override is not None:
-        suite = dataclasses.replace(plan.suite, task_timeout_s=float(timeout_override))
-        plan = dataclasses.replace(plan, suite=suite)
-    suite = plan.suite
+    plan = _with_timeout(plan, timeout_override)
     run_command = command or (provenance or {}).get("command") or command_line()
-    selected = set(suite.restrict(only).pairs()) if only else None
+    selected = set(plan.suite.restrict(only).pairs()) if only else None
     check_clean_output(out, allow_dirty=allow_dirty)
     executor = executor or ex.LocalExecutor()
     commit = git_commit()
     payloads = build_payloads(
-        plan,
-        registries=registries,
-        x64=x64,
-        svi_progress=svi_progress,
-        commit=commit,
+        plan, registries=registries, x64=x64, svi_progress=svi_progress, commit=commit
     )
-    summary = RunSummary(skipped=list(plan.skipped))
-    store = ResultStore(out, suite.name, command=run_command)
+    store = ResultStore(out, plan.suite.name, command=run_command)
+    sweep = _Sweep(plan, store, payloads, run_command, commit, provenance, out)
     with store:  # the folder's lock, held until the results are written
-        records, pending, longer = _split_stored(store, payloads, summary, retry_failed)
+        return sweep.run(executor, selected, retry_failed, keep_going, progress, echo)
+
+
+@dataclass
+class _Sweep:
+    """One run of :func:`run_suite` over an opened (locked) store."""
+
+    plan: SuitePlan
+    store: ResultStore
+    payloads: list[TaskPayload]
+    run_command: str
+    commit: str
+    provenance: dict[str, Any] | None
+    out: str | Path
+
+    def run(
+        self,
+        executor: Any,
+        selected: set[tuple[str, str]] | None,
+        retry_failed: bool,
+        keep_going: bool,
+        progress: bool,
+        echo: Callable[[str], None] | None,
+    ) -> RunSummary:
+        """Reuse what is stored, run the rest, and write ``results.nc``."""
+        from rgp_zoo.bench.summary import summary_context
+
+        plan, store = self.plan, self.store
+        summary = RunSummary(skipped=list(plan.skipped))
+        records, pending, longer = _split_stored(
+            store, self.payloads, summary, retry_failed
+        )
         if selected is not None:
             pending = [
                 pl for pl in pending if (pl.task.preset, pl.task.dataset) in selected
             ]
 
-        bar, say = _progress_bar(suite.name, len(pending), progress, echo)
-        _announce(say, plan, store, longer, summary.reused, out)
-        stop = {"flag": False}
+        bar, say = _progress_bar(plan.suite.name, len(pending), progress, echo)
+        _announce(say, plan, store, longer, summary.reused, self.out)
         contexts = {d: summary_context(ds) for d, ds in plan.datasets.items()}
-
-        def on_done(payload: TaskPayload, rec: dict, samples: dict | None) -> bool:
-            t = payload.task
-            rec.update(command=run_command, dirty=commit.endswith("+dirty"))
-            forecast = None
-            if samples and rec["status"] == "ok" and t.seed_index == 0:
-                forecast = _summary(samples, rec, contexts[t.dataset], say)
-            store.write(rec, samples, forecast)
-            records[(t.preset, t.dataset, t.seed_index)] = rec
-            summary.ran.append(rec)
-            say(_status_line(rec))
-            bar.update(1)
-            if rec["status"] != "ok" and not keep_going:
-                stop["flag"] = True
-            return not stop["flag"]
-
+        on_done = _OnDone(
+            store=store,
+            records=records,
+            summary=summary,
+            contexts=contexts,
+            say=say,
+            bar=bar,
+            run_command=self.run_command,
+            commit=self.commit,
+            keep_going=keep_going,
+        )
         try:
             if pending:
                 executor.run(pending, on_done)
         finally:
             bar.close()
-            _merge_stored(store, payloads, records)
+            _merge_stored(store, self.payloads, records)
             _backfill_summaries(store, records, contexts, say)
-            summary.stopped_early = stop["flag"] and len(summary.ran) < len(pending)
-            attrs = _results_attrs(plan, provenance, run_command, commit)
+            summary.stopped_early = on_done.stop and len(summary.ran) < len(pending)
+            attrs = _results_attrs(plan, self.provenance, self.run_command, self.commit)
             summary.results_path = _write_suite_results(store, plan, records, attrs)
-    return summary
+        return summary
+
+
+def _with_timeout(plan: SuitePlan, timeout_override: float | None) -> SuitePlan:
+    """``plan`` with its suite's per-task limit replaced (unchanged for ``None``)."""
+    if timeout_override is None:
+        return plan
+    suite = dataclasses.replace(plan.suite, task_timeout_s=float(timeout_override))
+    return dataclasses.replace(plan, suite=suite)
+
+
+@dataclass
+class _OnDone:
+    """The executor's callback: stores each finished task as it arrives.
+
+    Calling it returns whether new tasks may still start (False after the first
+    failure without ``keep_going``); ``stop`` records that.
+    """
+
+    store: ResultStore
+    records: dict[tuple[str, str, int], dict]
+    summary: RunSummary
+    contexts: dict[str, dict]
+    say: Callable[[str], None]
+    bar: Any
+    run_command: str
+    commit: str
+    keep_going: bool
+    stop: bool = False
+
+    def __call__(self, payload: TaskPayload, rec: dict, samples: dict | None) -> bool:
+        """Stamp, summarise, store and report one record; False to stop."""
+        t = payload.task
+        rec.update(command=self.run_command, dirty=self.commit.endswith("+dirty"))
+        forecast = None
+        if samples and rec["status"] == "ok" and t.seed_index == 0:
+            forecast = _summary(samples, rec, self.contexts[t.dataset], self.say)
+        self.store.write(rec, samples, forecast)
+        self.records[(t.preset, t.dataset, t.seed_index)] = rec
+        self.summary.ran.append(rec)
+        self.say(_status_line(rec))
+        self.bar.update(1)
+        if rec["status"] != "ok" and not self.keep_going:
+            self.stop = True
+        return not self.stop
 
 
 def _progress_bar(
