@@ -445,14 +445,64 @@ def fit_svi(
     train = as_training_batch(train, f"{arch.name} fit_svi")
     data_np = arch.training_data(train, config)
     setup = prepare_svi(arch, data_np, config, train_config, seed=seed)
-    step, data, tfs = setup.step, setup.data, setup.transforms
-    n_total, n_obs, full_batch = setup.n_total, setup.n_obs, setup.full_batch
-    state, opt_state = setup.state, setup.opt_state
     key, _ = jax.random.split(jax.random.PRNGKey(seed))
+    plan = _step_plan(setup, train_config, key, seed)
 
+    bar = None
+    if train_config.progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=plan.total, desc="SVI", leave=False)
+    loop = _StepLoop(setup, plan, arch, config, train_config.convergence, callback, bar)
+    loop.run()
+    if bar is not None:
+        bar.close()
+    trace = -np.asarray(jnp.stack(loop.losses)) / setup.n_obs
+    trace = trace[:: train_config.log_every]
+    params = _numpy_params(jax.device_get(setup.constrain(loop.state)))
+    return FittedModel(
+        architecture=arch.name,
+        config=config,
+        params=params,
+        elbo_trace=trace,
+        n_obs=setup.n_obs,
+        fit_seconds=time.perf_counter() - t_start,
+        compile_seconds=loop.compile_seconds,
+        train_signature=train_signature(train),
+        steps_run=tuple(loop.stage_steps),
+    )
+
+
+@dataclass(frozen=True)
+class _StepPlan:
+    """What each step of a fit gets, on the host, by schedule index.
+
+    Attributes:
+        total: the schedule's length (every stage run to its end).
+        schedule: minibatch indices ``(total, B)`` (``B = 0``: full batch).
+        step_keys: one PRNG key per step.
+        lrs: the learning rate of each step.
+        masks: the freeze mask of each step.
+        stage_of: each step's stage.
+        stage_end: the schedule index one past each stage's last step.
+    """
+
+    total: int
+    schedule: np.ndarray
+    step_keys: np.ndarray
+    lrs: list[float]
+    masks: list[Any]
+    stage_of: list[int]
+    stage_end: list[int]
+
+
+def _step_plan(
+    setup: SVISetup, train_config: TrainConfig, key: jax.Array, seed: int
+) -> _StepPlan:
+    """Minibatches, keys, learning rates and freeze masks of every step."""
     total = train_config.total_steps
-    schedule = batch_schedule(n_total, None if full_batch else setup.batch_size, total,
-                              seed)
+    schedule = batch_schedule(setup.n_total, None if setup.full_batch
+                              else setup.batch_size, total, seed)
     # keys and indices live on the host: a step call slices nothing on the device
     step_keys = np.asarray(jax.random.split(key, total))
     lrs = learning_rates(train_config)
@@ -463,72 +513,86 @@ def fit_svi(
             masks.append(mask)
             stage_of.append(i)
         stage_end.append(len(masks))
-    rule = train_config.convergence
+    return _StepPlan(total, schedule, step_keys, lrs, masks, stage_of, stage_end)
 
-    bar = None
-    if train_config.progress:
-        from tqdm.auto import tqdm
 
-        bar = tqdm(total=total, desc="SVI", leave=False)
-    # losses[k] is the loss of the k-th step run, whose schedule index is ran[k]
-    # (the two differ once the convergence rule has ended a stage early)
-    losses: list[jax.Array] = []
-    ran: list[int] = []
-    elbos: list[float] = []  # host copies of -losses / n_obs, read at each check
-    snapshot = (0, _copy_tree(state), _copy_tree(opt_state))
-    check_every = 50
-    compile_seconds = 0.0
-    last_finite = float("nan")
-    stage_steps = [0] * len(train_config.stages)
-    i = 0
-    while i < total:
-        t0 = time.perf_counter() if not ran else 0.0
-        state, opt_state, loss = step(
-            state, opt_state, step_keys[i], data, schedule[i], lrs[i], masks[i], tfs
-        )
-        losses.append(loss)
-        ran.append(i)
-        stage_steps[stage_of[i]] += 1
-        if len(ran) == 1:
-            loss.block_until_ready()
-            compile_seconds = time.perf_counter() - t0
-        i += 1
-        if len(ran) % check_every == 0 or i == total:
-            chunk = np.asarray(jnp.stack(losses[snapshot[0]:]))
-            if not np.all(np.isfinite(chunk)):
-                _diagnose(snapshot, losses, setup, step_keys, schedule, lrs, masks,
-                          arch, config, last_finite, ran)
-            elbos.extend(float(-v / n_obs) for v in chunk)
-            last_finite = elbos[-1]
-            if rule is not None and i < total:
-                st = stage_of[i - 1]
-                if rule.plateaued(elbos[len(elbos) - stage_steps[st]:]):
-                    i = stage_end[st]  # the rest of this stage is not run
-            if i < total:
-                snapshot = (len(ran), _copy_tree(state), _copy_tree(opt_state))
-            if callback is not None:
-                for j in range(len(chunk)):
-                    k = len(elbos) - len(chunk) + j
-                    callback(ran[k], elbos[k])
-            if bar is not None:
-                bar.update(len(chunk))
-                bar.set_postfix(elbo_per_obs=f"{last_finite:.4g}")
-    if bar is not None:
-        bar.close()
-    trace = -np.asarray(jnp.stack(losses)) / n_obs
-    trace = trace[:: train_config.log_every]
-    params = _numpy_params(jax.device_get(setup.constrain(state)))
-    return FittedModel(
-        architecture=arch.name,
-        config=config,
-        params=params,
-        elbo_trace=trace,
-        n_obs=n_obs,
-        fit_seconds=time.perf_counter() - t_start,
-        compile_seconds=compile_seconds,
-        train_signature=train_signature(train),
-        steps_run=tuple(stage_steps),
-    )
+@dataclass
+class _StepLoop:
+    """The step loop of :func:`fit_svi` and what it has run so far.
+
+    Every ``check_every`` steps (and after the last) the new losses come to the
+    host: a non-finite one is diagnosed from the last snapshot, the convergence
+    rule may end the current stage early, and the callback and bar are fed.
+    ``losses[k]`` is the loss of the k-th step run, whose schedule index is
+    ``ran[k]`` (the two differ once the convergence rule has ended a stage early).
+    """
+
+    setup: SVISetup
+    plan: _StepPlan
+    arch: Any
+    config: Any
+    rule: Any
+    callback: Callable[[int, float], None] | None
+    bar: Any
+    check_every: int = 50
+
+    def __post_init__(self) -> None:
+        """The state before the first step."""
+        self.state, self.opt_state = self.setup.state, self.setup.opt_state
+        self.losses: list[jax.Array] = []
+        self.ran: list[int] = []
+        self.elbos: list[float] = []  # host copies of -losses / n_obs, read at checks
+        self.snapshot = (0, _copy_tree(self.state), _copy_tree(self.opt_state))
+        self.compile_seconds = 0.0
+        self.last_finite = float("nan")
+        self.stage_steps = [0] * len(self.plan.stage_end)
+
+    def run(self) -> None:
+        """Run the steps to the end of the schedule (or of early-ended stages)."""
+        setup, plan = self.setup, self.plan
+        step, data, tfs = setup.step, setup.data, setup.transforms
+        i = 0
+        while i < plan.total:
+            t0 = time.perf_counter() if not self.ran else 0.0
+            self.state, self.opt_state, loss = step(
+                self.state, self.opt_state, plan.step_keys[i], data,
+                plan.schedule[i], plan.lrs[i], plan.masks[i], tfs
+            )
+            self.losses.append(loss)
+            self.ran.append(i)
+            self.stage_steps[plan.stage_of[i]] += 1
+            if len(self.ran) == 1:
+                loss.block_until_ready()
+                self.compile_seconds = time.perf_counter() - t0
+            i += 1
+            if len(self.ran) % self.check_every == 0 or i == plan.total:
+                i = self._check(i)
+
+    def _check(self, i: int) -> int:
+        """Read the losses since the snapshot; the schedule index to go on from."""
+        plan, elbos = self.plan, self.elbos
+        chunk = np.asarray(jnp.stack(self.losses[self.snapshot[0]:]))
+        if not np.all(np.isfinite(chunk)):
+            _diagnose(self.snapshot, self.losses, self.setup, plan.step_keys,
+                      plan.schedule, plan.lrs, plan.masks, self.arch, self.config,
+                      self.last_finite, self.ran)
+        elbos.extend(float(-v / self.setup.n_obs) for v in chunk)
+        self.last_finite = elbos[-1]
+        if self.rule is not None and i < plan.total:
+            st = plan.stage_of[i - 1]
+            if self.rule.plateaued(elbos[len(elbos) - self.stage_steps[st]:]):
+                i = plan.stage_end[st]  # the rest of this stage is not run
+        if i < plan.total:
+            self.snapshot = (len(self.ran), _copy_tree(self.state),
+                             _copy_tree(self.opt_state))
+        if self.callback is not None:
+            for j in range(len(chunk)):
+                k = len(elbos) - len(chunk) + j
+                self.callback(self.ran[k], elbos[k])
+        if self.bar is not None:
+            self.bar.update(len(chunk))
+            self.bar.set_postfix(elbo_per_obs=f"{self.last_finite:.4g}")
+        return i
 
 
 def _diagnose(
