@@ -111,53 +111,12 @@ def load_checkpoint(
             (against the header's manifest and the architecture's own
             initialisation; the message names them).
     """
-    from rgp_zoo.models import UnknownArchitectureError, get_architecture
-
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise CheckpointError(f"{path}: not a readable checkpoint ({exc})") from exc
-    if "__header__" not in arrays:
-        raise CheckpointError(f"{path}: no rgp_zoo header; not an rgp_zoo checkpoint")
-    try:
-        header = json.loads(arrays["__header__"].tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path}: corrupted header ({exc})") from exc
-    if not isinstance(header, dict):
-        raise CheckpointError(
-            f"{path}: corrupted header (a JSON {type(header).__name__}, expected an "
-            "object)"
-        )
-    if header.get("magic") != _MAGIC:
-        raise CheckpointError(f"{path}: not an rgp_zoo checkpoint (bad magic)")
-    _check_version(path, header)
-    _check_header(path, header)
+    arrays, header = _read(path)
     name = header["architecture"]
-    if expected_architecture is not None and name != expected_architecture:
-        raise CheckpointError(
-            f"{path}: checkpoint is of architecture {name!r}, expected "
-            f"{expected_architecture!r}"
-        )
-    try:
-        arch = get_architecture(name)
-    except UnknownArchitectureError as exc:
-        raise CheckpointError(f"{path}: {exc}") from exc
-    if header["config_class"] != arch.Config.__qualname__:
-        raise CheckpointError(
-            f"{path}: config class {header['config_class']!r} does not match "
-            f"architecture {name!r} ({arch.Config.__qualname__!r})"
-        )
-    try:
-        config = config_from_dict(arch.Config, header["config"])
-    except (TypeError, ValueError, KeyError) as exc:
-        raise CheckpointError(f"{path}: config cannot be rebuilt ({exc})") from exc
-    if expected_config is not None and config != expected_config:
-        raise CheckpointError(
-            f"{path}: checkpoint config differs from the expected config:\n"
-            f"  checkpoint: {config}\n  expected:   {expected_config}"
-        )
+    arch, config = _architecture_and_config(
+        path, header, expected_architecture, expected_config
+    )
     params = {k[6:]: v for k, v in arrays.items() if k.startswith("param:")}
     extras = {k[6:]: v for k, v in arrays.items() if k.startswith("extra:")}
     _check_values(path, params)
@@ -189,6 +148,67 @@ def load_checkpoint(
         extras=extras,
         train_signature=signature,
     )
+
+
+def _read(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The file's arrays and its checked header (magic, version, entries)."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({exc})") from exc
+    if "__header__" not in arrays:
+        raise CheckpointError(f"{path}: no rgp_zoo header; not an rgp_zoo checkpoint")
+    try:
+        header = json.loads(arrays["__header__"].tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupted header ({exc})") from exc
+    if not isinstance(header, dict):
+        raise CheckpointError(
+            f"{path}: corrupted header (a JSON {type(header).__name__}, expected an "
+            "object)"
+        )
+    if header.get("magic") != _MAGIC:
+        raise CheckpointError(f"{path}: not an rgp_zoo checkpoint (bad magic)")
+    _check_version(path, header)
+    _check_header(path, header)
+    return arrays, header
+
+
+def _architecture_and_config(
+    path: Path,
+    header: dict[str, Any],
+    expected_architecture: str | None,
+    expected_config: Any | None,
+) -> tuple[Any, Any]:
+    """The header's architecture and rebuilt config, checked against the expected."""
+    from rgp_zoo.models import UnknownArchitectureError, get_architecture
+
+    name = header["architecture"]
+    if expected_architecture is not None and name != expected_architecture:
+        raise CheckpointError(
+            f"{path}: checkpoint is of architecture {name!r}, expected "
+            f"{expected_architecture!r}"
+        )
+    try:
+        arch = get_architecture(name)
+    except UnknownArchitectureError as exc:
+        raise CheckpointError(f"{path}: {exc}") from exc
+    if header["config_class"] != arch.Config.__qualname__:
+        raise CheckpointError(
+            f"{path}: config class {header['config_class']!r} does not match "
+            f"architecture {name!r} ({arch.Config.__qualname__!r})"
+        )
+    try:
+        config = config_from_dict(arch.Config, header["config"])
+    except (TypeError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"{path}: config cannot be rebuilt ({exc})") from exc
+    if expected_config is not None and config != expected_config:
+        raise CheckpointError(
+            f"{path}: checkpoint config differs from the expected config:\n"
+            f"  checkpoint: {config}\n  expected:   {expected_config}"
+        )
+    return arch, config
 
 
 def _check_version(path: Path, header: dict[str, Any]) -> None:
