@@ -93,12 +93,36 @@ def fit_loss(
     t_start = time.perf_counter()
     problem = arch.loss_problem(train, config, seed=seed)
     tx = adam(train_config, lr_schedule(train_config))
-    lrs = learning_rates(train_config)  # the schedule's, for a divergence's report
     params = {k: jnp.asarray(v) for k, v in problem.params.items()}
-    opt_state = tx.init(params)
+    value_and_grad, step = _loss_step(problem, tx, train_config.batch_size)
+    params, trace, compile_seconds = _run_stages(
+        arch, problem, train, train_config, params, tx.init(params),
+        value_and_grad, step,
+    )
+    return FittedModel(
+        architecture=arch.name,
+        config=config,
+        params={k: np.asarray(v) for k, v in params.items()},
+        elbo_trace=np.zeros(0),
+        n_obs=problem.n_obs,
+        fit_seconds=time.perf_counter() - t_start,
+        compile_seconds=compile_seconds,
+        extras={"train_loglik_trace": np.asarray(trace)},
+    )
+
+
+def _loss_step(
+    problem: LossProblem, tx: optax.GradientTransformation, batch_size: int | None
+) -> tuple[Any, Any]:
+    """The loss and gradient on one minibatch (``None``: every unit), and a step.
+
+    Returns:
+        ``(value_and_grad, step)``: ``value_and_grad(params, key)`` and the jitted
+        ``step(params, opt_state, key, mask) -> (params, opt_state, loss)``, whose
+        update is zeroed where ``mask`` is 0 (frozen).
+    """
     units = jnp.asarray(problem.units)
     n_units = units.shape[0]
-    batch_size = train_config.batch_size
 
     def value_and_grad(p: dict[str, Any], key: jax.Array):
         if batch_size is None:
@@ -114,6 +138,20 @@ def fit_loss(
         updates = jax.tree.map(lambda u, m: u * m, updates, mask)
         return optax.apply_updates(p, updates), state, loss
 
+    return value_and_grad, step
+
+
+def _run_stages(
+    arch: LossArchitecture, problem: LossProblem, train: SequenceBatch,
+    train_config: TrainConfig, params: dict[str, Any], opt_state: Any,
+    value_and_grad: Any, step: Any,
+) -> tuple[dict[str, Any], list[float], float]:
+    """Every step of every stage; the parameters, the trace and the compile time.
+
+    Raises:
+        DivergenceError: the loss became NaN or inf.
+    """
+    lrs = learning_rates(train_config)  # the schedule's, for a divergence's report
     bar = None
     if train_config.progress:
         from tqdm.auto import tqdm
@@ -149,16 +187,7 @@ def fit_loss(
                 bar.update(1)
     if bar is not None:
         bar.close()
-    return FittedModel(
-        architecture=arch.name,
-        config=config,
-        params={k: np.asarray(v) for k, v in params.items()},
-        elbo_trace=np.zeros(0),
-        n_obs=problem.n_obs,
-        fit_seconds=time.perf_counter() - t_start,
-        compile_seconds=compile_seconds,
-        extras={"train_loglik_trace": np.asarray(trace)},
-    )
+    return params, trace, compile_seconds
 
 
 def _divergence(
