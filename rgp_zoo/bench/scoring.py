@@ -321,48 +321,80 @@ def score_plausibility(
         score cannot be formed (fewer than 2 simulated frames, non-finite
         recorded frames, a recording that does not move).
     """
-    from rgp_zoo.data.mocap.plausibility import (
-        GROUND_PERCENTILE,
-        angle_channels,
-        angular_speed,
-        foot_skate,
-        hip_swing,
-    )
+    from rgp_zoo.data.mocap.plausibility import GROUND_PERCENTILE
 
     q = GROUND_PERCENTILE if ground_percentile is None else float(ground_percentile)
     p = np.asarray(paths, dtype=np.float64)[:, seed_length:]
     y = np.asarray(truth, dtype=np.float64)[seed_length:]
-    S, H, D = p.shape
-    names = list(names)
+    _, H, _ = p.shape  # (S, H, D)
     ok = np.isfinite(p).all(axis=(1, 2))  # a diverged path scores NaN, not partly
-    nan = float("nan")
-    out = dict.fromkeys(PLAUSIBILITY_SCORES, nan)
+    out = dict.fromkeys(PLAUSIBILITY_SCORES, float("nan"))
     if H < 2 or not np.isfinite(y).all():
         return out
+    out.update(_foot_skates(p, y, ok, skeleton, frame_rate, q))
+    out.update(_motion_ratios(p, y, ok, list(names), moving))
+    return out
 
-    def skate(v: np.ndarray) -> np.ndarray:
-        """Foot skate per motion of ``v (K, H, D)``: ``(K,)``."""
-        res = np.full(v.shape[0], nan)
-        if not frame_rate or v.shape[0] == 0:
-            return res
-        with np.errstate(all="ignore"):
-            pos = skeleton.forward_kinematics(v.reshape(-1, D))
-        pos = pos.reshape(v.shape[0], H, *pos.shape[1:])
-        for k in range(v.shape[0]):
-            res[k] = foot_skate(
-                pos[k], skeleton, float(frame_rate), ground_percentile=q
-            )
+
+def _skate(
+    v: np.ndarray, skeleton: Any, frame_rate: float | None, q: float
+) -> np.ndarray:
+    """Foot skate per motion of ``v (K, H, D)``: ``(K,)`` (NaN without a rate)."""
+    from rgp_zoo.data.mocap.plausibility import foot_skate
+
+    K, H, D = v.shape
+    res = np.full(K, float("nan"))
+    if not frame_rate or K == 0:
         return res
+    with np.errstate(all="ignore"):
+        pos = skeleton.forward_kinematics(v.reshape(-1, D))
+    pos = pos.reshape(K, H, *pos.shape[1:])
+    for k in range(K):
+        res[k] = foot_skate(pos[k], skeleton, float(frame_rate), ground_percentile=q)
+    return res
 
-    per_path = np.full(S, nan)
-    per_path[ok] = skate(p[ok])
-    out["foot_skate_path_median"] = _median(per_path)
+
+def _foot_skates(
+    p: np.ndarray,
+    y: np.ndarray,
+    ok: np.ndarray,
+    skeleton: Any,
+    frame_rate: float | None,
+    q: float,
+) -> dict[str, float]:
+    """The ``foot_skate_*`` scores of the simulated ``p (S, H, D)`` and ``y (H, D)``.
+
+    ``foot_skate_mean_path`` is left out when the mean path is not finite.
+    """
+    per_path = np.full(p.shape[0], float("nan"))
+    per_path[ok] = _skate(p[ok], skeleton, frame_rate, q)
+    out = {"foot_skate_path_median": _median(per_path)}
     with np.errstate(all="ignore"):
         mean_path = p.mean(axis=0)
     if np.isfinite(mean_path).all():
-        out["foot_skate_mean_path"] = float(skate(mean_path[None])[0])
-    out["foot_skate_recorded"] = float(skate(y[None])[0])
+        out["foot_skate_mean_path"] = float(
+            _skate(mean_path[None], skeleton, frame_rate, q)[0]
+        )
+    out["foot_skate_recorded"] = float(_skate(y[None], skeleton, frame_rate, q)[0])
+    return out
 
+
+def _motion_ratios(
+    p: np.ndarray,
+    y: np.ndarray,
+    ok: np.ndarray,
+    names: list[str],
+    moving: np.ndarray | None,
+) -> dict[str, float]:
+    """Joint-speed and hip-swing ratios of ``p (S, H, D)`` to ``y``, and frozen."""
+    from rgp_zoo.data.mocap.plausibility import (
+        angle_channels,
+        angular_speed,
+        hip_swing,
+    )
+
+    nan = float("nan")
+    H = p.shape[1]
     chans = angle_channels(names)
     if moving is not None:
         chans &= np.asarray(moving, dtype=bool)
@@ -374,8 +406,10 @@ def score_plausibility(
         r = _ratio(angular_speed(pf[:, first:], chans), angular_speed(y[first:], chans))
         return _median(np.where(ok, r, nan))
 
-    out["joint_speed_ratio"] = speed_ratio(0)
-    out["joint_speed_ratio_late"] = speed_ratio(H // 2)
+    out = {
+        "joint_speed_ratio": speed_ratio(0),
+        "joint_speed_ratio_late": speed_ratio(H // 2),
+    }
     swing = _ratio(hip_swing(pf, names), hip_swing(y, names))
     out["hip_swing_ratio"] = _median(np.where(ok, swing, nan))
     out["motion_frozen"] = is_frozen(
