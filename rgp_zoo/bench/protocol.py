@@ -213,17 +213,11 @@ def evaluate(
         CalibrationError: no training sequence can give a calibration forecast.
         Whatever fitting or prediction raises (the runner records it).
     """
-    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
-        from rgp_zoo.models.base import ConfigError
-
-        raise ConfigError(f"restarts must be an integer >= 1, got {restarts!r}")
+    _check_restarts(restarts)
+    fit = {"train_config": train_config, "restarts": restarts}
+    sim = {"seed": seed, "num_paths": num_paths, "horizon": horizon, "levels": levels}
     fitted, starts, elbos, chosen, fit_wall = fit_preset(
-        architecture,
-        preset,
-        train,
-        train_config=train_config,
-        seed=seed,
-        restarts=restarts,
+        architecture, preset, train, seed=seed, **fit
     )
     result = score_fitted(
         architecture,
@@ -231,33 +225,38 @@ def evaluate(
         preset,
         train,
         test,
-        seed=seed,
-        num_paths=num_paths,
-        horizon=horizon,
-        levels=levels,
         skeleton=skeleton,
         k_step=k_step,
+        **sim,
     )
+    _record_fit(result, starts, fit_wall, restarts, elbos, chosen)
+    if calibration is not None:
+        _calibrate(result, architecture, preset, train, calibration, **fit, **sim)
+    return result
+
+
+def _check_restarts(restarts: Any) -> None:
+    """Refuse a ``restarts`` that is not a positive integer (``ConfigError``)."""
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
+        from rgp_zoo.models.base import ConfigError
+
+        raise ConfigError(f"restarts must be an integer >= 1, got {restarts!r}")
+
+
+def _record_fit(
+    result: ProtocolResult,
+    starts: list[Any],
+    fit_wall: float,
+    restarts: int,
+    elbos: list[float],
+    chosen: int,
+) -> None:
+    """The fit's timings (summed over the starts) and, with restarts, their ELBOs."""
     result.fit_seconds = float(sum(f.fit_seconds or 0.0 for f in starts)) or fit_wall
     result.compile_seconds = float(sum(f.compile_seconds or 0.0 for f in starts))
     if restarts > 1:
         result.metrics["restart_elbos"] = elbos
         result.metrics["restart_chosen"] = chosen
-    if calibration is not None:
-        _calibrate(
-            result,
-            architecture,
-            preset,
-            train,
-            calibration,
-            train_config=train_config,
-            seed=seed,
-            num_paths=num_paths,
-            horizon=horizon,
-            levels=levels,
-            restarts=restarts,
-        )
-    return result
 
 
 def _calibrate(
@@ -346,6 +345,17 @@ def score_fitted(
             skeleton=skeleton,
             k_step=k_step,
         )
+    return _protocol_result(acc, units, simulate, fitted, test)
+
+
+def _protocol_result(
+    acc: SequenceScores,
+    units: TestUnits,
+    simulate: Simulator,
+    fitted: Any,
+    test: SequenceBatch,
+) -> ProtocolResult:
+    """The task's result from the pooled sequence scores."""
     trace = np.asarray(fitted.elbo_trace, dtype=float).ravel()
     return ProtocolResult(
         metrics=task_metrics(acc, units.moving, fitted),
