@@ -121,6 +121,47 @@ def score_forecast(
             forecast step, ``S = 1`` for a probabilistic forecast or ``S > 1`` for a
             deterministic one, or non-finite values.
     """
+    s, y, seed_length = _checked_inputs(samples, truth, seed_length, deterministic)
+    n_paths, t_total, _ = s.shape
+    lv = _check_levels(levels)
+
+    horizon = t_total - seed_length
+    fs, fy = s[:, seed_length:], y[seed_length:]
+    mean_path = fs.mean(axis=0)
+    crps_el = crps_ensemble_per_element(fs, fy, fair=True)
+    headline = mse(mean_path, fy)
+    if deterministic:
+        nlpd = float("nan")
+        coverage = {level: float("nan") for level in lv}
+        cal = float("nan")
+    else:
+        nlpd = nlpd_from_samples(fs, fy, var_floor)
+        coverage = interval_coverage(fs, fy, lv)
+        cal = calibration_error(coverage)
+    return ForecastScores(
+        mse=headline,
+        mse_thesis=mse(s.mean(axis=0), y),
+        rmse=float(np.sqrt(headline)),
+        nlpd=nlpd,
+        crps=float(np.mean(crps_el)),
+        coverage=coverage,
+        calibration_error=cal,
+        mse_per_step=mse_per_step(mean_path, fy),
+        crps_per_step=crps_el.mean(axis=1),
+        horizon=horizon,
+        num_paths=n_paths,
+        deterministic=bool(deterministic),
+    )
+
+
+def _checked_inputs(
+    samples: ArrayLike, truth: ArrayLike, seed_length: int, deterministic: bool
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """``samples``, ``truth`` as float arrays and ``seed_length`` as an int, checked.
+
+    Raises:
+        MetricInputError: as :func:`score_forecast` says (all but the levels).
+    """
     s = _as_float_array(samples, "samples", 3)
     y = _as_float_array(truth, "truth", 2)
     if s.shape[1:] != y.shape:
@@ -155,35 +196,7 @@ def score_forecast(
         )
     if not np.all(np.isfinite(y)):
         raise MetricInputError("truth holds non-finite values")
-    lv = _check_levels(levels)
-
-    horizon = t_total - seed_length
-    fs, fy = s[:, seed_length:], y[seed_length:]
-    mean_path = fs.mean(axis=0)
-    crps_el = crps_ensemble_per_element(fs, fy, fair=True)
-    headline = mse(mean_path, fy)
-    if deterministic:
-        nlpd = float("nan")
-        coverage = {level: float("nan") for level in lv}
-        cal = float("nan")
-    else:
-        nlpd = nlpd_from_samples(fs, fy, var_floor)
-        coverage = interval_coverage(fs, fy, lv)
-        cal = calibration_error(coverage)
-    return ForecastScores(
-        mse=headline,
-        mse_thesis=mse(s.mean(axis=0), y),
-        rmse=float(np.sqrt(headline)),
-        nlpd=nlpd,
-        crps=float(np.mean(crps_el)),
-        coverage=coverage,
-        calibration_error=cal,
-        mse_per_step=mse_per_step(mean_path, fy),
-        crps_per_step=crps_el.mean(axis=1),
-        horizon=horizon,
-        num_paths=n_paths,
-        deterministic=bool(deterministic),
-    )
+    return s, y, seed_length
 
 
 def score_prediction(
