@@ -306,6 +306,59 @@ def fit_calibration(
             forecast has a spread (fewer than two finite paths, no moving channel).
     """
     t0 = time.perf_counter()
+    held, names = _held_out_forecasts(
+        architecture,
+        preset,
+        train,
+        settings,
+        train_config=train_config,
+        seed=seed,
+        num_paths=num_paths,
+        horizon=horizon,
+        restarts=restarts,
+    )
+    if not held:
+        raise CalibrationError(
+            "no calibration forecast has a spread to rescale (fewer than two "
+            "finite paths, or no channel moves in training)"
+        )
+    s, cov = fit_spread_factor_levels(held, levels)
+    s_h, bins = fit_horizon_spread_factors(held, levels)
+    cov_h = _mean_coverage(
+        [(rescale_spread_per_step(p, s_h[: p.shape[1]]), y) for p, y in held], levels
+    )
+    return Calibration(
+        settings=settings,
+        spread_factor=float(s),
+        spread_factor_h=np.asarray(s_h, dtype=float),
+        sequences=names,
+        coverage_raw=_mean_coverage(held, levels),
+        coverage=[float(c) for c in cov],
+        coverage_h=cov_h,
+        bins=bins,
+        seconds=time.perf_counter() - t0,
+        method=settings.resolved(train),
+    )
+
+
+def _held_out_forecasts(
+    architecture: Any,
+    preset: Any,
+    train: SequenceBatch,
+    settings: CalibrationSettings,
+    *,
+    train_config: Any,
+    seed: int,
+    num_paths: int,
+    horizon: int | None,
+    restarts: int,
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str]]:
+    """Fit on each fold and simulate its held-out part.
+
+    Returns:
+        ``(held, names)``: the pairs of :func:`_moving_held_out` over every fold,
+        and the names of the simulated sequences.
+    """
     L = preset.protocol.seed_length
     held: list[tuple[np.ndarray, np.ndarray]] = []
     names: list[str] = []
@@ -332,35 +385,18 @@ def fit_calibration(
         moving = moving_channels(delayed_batch(fit_on, preset.protocol))
         held += _moving_held_out(sims, moving, L)
         names += [s.name for s in simulate]
-    if not held:
-        raise CalibrationError(
-            "no calibration forecast has a spread to rescale (fewer than two "
-            "finite paths, or no channel moves in training)"
-        )
-    s, cov = fit_spread_factor_levels(held, levels)
-    s_h, bins = fit_horizon_spread_factors(held, levels)
+    return held, names
+
+
+def _mean_coverage(
+    pairs: list[tuple[np.ndarray, np.ndarray]], levels: tuple[float, ...]
+) -> list[float]:
+    """Interval coverage per level, averaged over the ``(paths, truth)`` pairs."""
     from rgp_zoo.metrics.calibration import interval_coverage
 
-    def mean_cov(pairs: list[tuple[np.ndarray, np.ndarray]]) -> list[float]:
-        return np.mean(
-            [list(interval_coverage(p, y, levels).values()) for p, y in pairs], axis=0
-        ).tolist()
-
-    cov_h = mean_cov(
-        [(rescale_spread_per_step(p, s_h[: p.shape[1]]), y) for p, y in held]
-    )
-    return Calibration(
-        settings=settings,
-        spread_factor=float(s),
-        spread_factor_h=np.asarray(s_h, dtype=float),
-        sequences=names,
-        coverage_raw=mean_cov(held),
-        coverage=[float(c) for c in cov],
-        coverage_h=cov_h,
-        bins=bins,
-        seconds=time.perf_counter() - t0,
-        method=settings.resolved(train),
-    )
+    return np.mean(
+        [list(interval_coverage(p, y, levels).values()) for p, y in pairs], axis=0
+    ).tolist()
 
 
 def coverage_per_step(
@@ -414,18 +450,7 @@ def apply_calibration(
     """
     L = preset.protocol.seed_length
     moving = moving_channels(delayed_batch(train, preset.protocol))
-    nan = float("nan")
-    K = len(levels)
-    seq: dict[str, list[Any]] = {}
-    for v in _VARIANTS:
-        seq[f"coverage_{v}"] = []
-        for k in CALIBRATED_SCORES:
-            seq[f"{k}_{v}"] = []
-    steps: dict[str, list[np.ndarray]] = {
-        "coverage_per_step": [],
-        "coverage_cal_per_step": [],
-        "coverage_cal_h_per_step": [],
-    }
+    tally = _CalibratedScores(levels=levels, moving=moving, seed_length=L)
     if len(result.samples) != len(result.normalisers):
         raise CalibrationError(
             f"{len(result.normalisers)} test sequences but {len(result.samples)} "
@@ -433,19 +458,64 @@ def apply_calibration(
         )
     h_max = 0
     for i, (paths, truth) in enumerate(result.samples.values()):
-        H = truth.shape[0] - L
-        h_max = max(h_max, H)
+        h_max = max(h_max, truth.shape[0] - L)
         honest = result.normalisers[i]["honest"]
-        score = dict(moving=moving, levels=levels)
         if calibration is None:
-            for v in _VARIANTS:
-                seq[f"coverage_{v}"].append([nan] * K)
-                for k in CALIBRATED_SCORES:
-                    seq[f"{k}_{v}"].append(nan)
-            for k in steps:
-                steps[k].append(np.full((H, K), nan))
-            continue
-        steps["coverage_per_step"].append(
+            tally.add_nan(truth.shape[0] - L)
+        else:
+            tally.add(paths, truth, honest, calibration)
+    tally.write(result, calibration, h_max)
+
+
+@dataclass
+class _CalibratedScores:
+    """The calibrated scores of a task's test sequences, gathered one by one.
+
+    ``seq``: per-sequence values by score name (``coverage_cal``, ``mse_cal`` …);
+    ``steps``: per-sequence ``(H, K)`` coverage per step, raw and calibrated.
+    """
+
+    levels: tuple[float, ...]
+    moving: np.ndarray
+    seed_length: int
+    seq: dict[str, list[Any]] = field(init=False)
+    steps: dict[str, list[np.ndarray]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        """Empty lists for every score."""
+        self.seq = {}
+        for v in _VARIANTS:
+            self.seq[f"coverage_{v}"] = []
+            for k in CALIBRATED_SCORES:
+                self.seq[f"{k}_{v}"] = []
+        self.steps = {
+            "coverage_per_step": [],
+            "coverage_cal_per_step": [],
+            "coverage_cal_h_per_step": [],
+        }
+
+    def add_nan(self, H: int) -> None:
+        """A sequence of ``H`` simulated steps without factors: NaN everywhere."""
+        nan, K = float("nan"), len(self.levels)
+        for v in _VARIANTS:
+            self.seq[f"coverage_{v}"].append([nan] * K)
+            for k in CALIBRATED_SCORES:
+                self.seq[f"{k}_{v}"].append(nan)
+        for k in self.steps:
+            self.steps[k].append(np.full((H, K), nan))
+
+    def add(
+        self,
+        paths: np.ndarray,
+        truth: np.ndarray,
+        honest: Any,
+        calibration: Calibration,
+    ) -> None:
+        """Score one sequence's paths rescaled by each variant's factors."""
+        nan, K, L = float("nan"), len(self.levels), self.seed_length
+        H = truth.shape[0] - L
+        score = dict(moving=self.moving, levels=self.levels)
+        self.steps["coverage_per_step"].append(
             coverage_per_step(paths, truth, L, honest, **score)
         )
         scaled = {
@@ -460,30 +530,36 @@ def apply_calibration(
                 sc = None
             else:
                 sc = score_paths(p, truth, L, honest, **score)
-            seq[f"coverage_{v}"].append(sc.coverage if sc else [nan] * K)
+            self.seq[f"coverage_{v}"].append(sc.coverage if sc else [nan] * K)
             for k in CALIBRATED_SCORES:
-                seq[f"{k}_{v}"].append(float(getattr(sc, k)) if sc else nan)
-            steps[f"coverage_{v}_per_step"].append(
+                self.seq[f"{k}_{v}"].append(float(getattr(sc, k)) if sc else nan)
+            self.steps[f"coverage_{v}_per_step"].append(
                 coverage_per_step(p, truth, L, honest, **score)
                 if sc
                 else np.full((H, K), nan)
             )
-    for k, v in seq.items():  # means over test sequences, as the raw scores
-        if k.startswith("coverage_"):
-            result.metrics[k] = np.asarray(v, float).reshape(-1, K).mean(0).tolist()
-        else:
-            result.metrics[k] = mean_or_nan(v)
-        result.per_sequence[k] = v
-    result.metrics["spread_factor"] = calibration.spread_factor if calibration else nan
-    for k, arrs in steps.items():
-        result.per_step[k] = [
-            list(row) for row in np.asarray(_per_step_levels(arrs, K)).tolist()
-        ]
-    result.per_step["spread_factor_h"] = (
-        calibration.factors_for(h_max).tolist() if calibration else [nan] * h_max
-    )
-    result.calibration = calibration.record() if calibration else None
-    result.calibration_seconds = calibration.seconds if calibration else None
+
+    def write(self, result: Any, calibration: Calibration | None, h_max: int) -> None:
+        """Means over the sequences into ``result`` (as the raw scores)."""
+        nan, K = float("nan"), len(self.levels)
+        for k, v in self.seq.items():
+            if k.startswith("coverage_"):
+                result.metrics[k] = np.asarray(v, float).reshape(-1, K).mean(0).tolist()
+            else:
+                result.metrics[k] = mean_or_nan(v)
+            result.per_sequence[k] = v
+        result.metrics["spread_factor"] = (
+            calibration.spread_factor if calibration else nan
+        )
+        for k, arrs in self.steps.items():
+            result.per_step[k] = [
+                list(row) for row in np.asarray(_per_step_levels(arrs, K)).tolist()
+            ]
+        result.per_step["spread_factor_h"] = (
+            calibration.factors_for(h_max).tolist() if calibration else [nan] * h_max
+        )
+        result.calibration = calibration.record() if calibration else None
+        result.calibration_seconds = calibration.seconds if calibration else None
 
 
 def _per_step_levels(arrs: list[np.ndarray], K: int) -> np.ndarray:
