@@ -350,6 +350,43 @@ def _evidence_alpha(terms: _EvidenceTerms, config: LinearARConfig) -> float:
     return math.exp(best)
 
 
+def _noise_evidence(
+    config: LinearARConfig,
+    n_eff: int,
+    d: int,
+    quad: np.ndarray,
+    logdet_ratio: float,
+    extras: dict[str, np.ndarray],
+) -> np.ndarray:
+    """The log evidence per output ``(D,)`` under ``config.noise``.
+
+    Adds the noise posterior to ``extras``: ``a_n``, ``b_n`` (``"nig"``) or
+    ``noise_var`` (``"fixed"``). ``quad`` is the residual plus penalty sum of
+    squares per output, ``logdet_ratio`` is ``P_w log α − log det Λ``.
+    """
+    if config.noise == "nig":
+        a0, b0 = float(config.a0), float(config.b0)
+        a_n = a0 + 0.5 * n_eff
+        b_n = b0 + 0.5 * quad
+        extras["a_n"] = np.asarray(a_n)
+        extras["b_n"] = b_n
+        log_ev = (
+            -0.5 * n_eff * math.log(2 * math.pi) + 0.5 * logdet_ratio
+            + a0 * math.log(b0) - a_n * np.log(b_n) + gammaln(a_n) - gammaln(a0)
+        )
+    else:
+        if config.noise_std == EVIDENCE:
+            var = np.maximum(quad / n_eff, _MIN_EVIDENCE_VAR)  # (D,)
+        else:
+            var = np.full(d, float(config.noise_std) ** 2)
+        extras["noise_var"] = var
+        log_ev = (
+            -0.5 * n_eff * np.log(2 * math.pi * var) + 0.5 * logdet_ratio
+            - 0.5 * quad / var
+        )
+    return log_ev
+
+
 class LinearAR(Architecture):
     """Bayesian linear autoregression on the GP-NARX lagged inputs (closed form)."""
 
@@ -426,26 +463,7 @@ class LinearAR(Architecture):
             "d_y": np.asarray(train.D_y),
             "d_u": np.asarray(train.D_u if lag_u > 0 else 0),
         }
-        if config.noise == "nig":
-            a0, b0 = float(config.a0), float(config.b0)
-            a_n = a0 + 0.5 * n_eff
-            b_n = b0 + 0.5 * quad
-            extras["a_n"] = np.asarray(a_n)
-            extras["b_n"] = b_n
-            log_ev = (
-                -0.5 * n_eff * math.log(2 * math.pi) + 0.5 * logdet_ratio
-                + a0 * math.log(b0) - a_n * np.log(b_n) + gammaln(a_n) - gammaln(a0)
-            )
-        else:
-            if config.noise_std == EVIDENCE:
-                var = np.maximum(quad / n_eff, _MIN_EVIDENCE_VAR)  # (D,)
-            else:
-                var = np.full(d, float(config.noise_std) ** 2)
-            extras["noise_var"] = var
-            log_ev = (
-                -0.5 * n_eff * np.log(2 * math.pi * var) + 0.5 * logdet_ratio
-                - 0.5 * quad / var
-            )
+        log_ev = _noise_evidence(config, n_eff, d, quad, logdet_ratio, extras)
         return FittedModel(
             architecture=self.name,
             config=config,
