@@ -350,6 +350,28 @@ def _parse_limits(src: str, ln: int, text: str) -> list[tuple[float, float]]:
     return out
 
 
+def _parse_length(src: str, ln: int, toks: list[str]) -> float:
+    """A bone's ``length`` line: one number ``>= 0``."""
+    length = float(_floats(src, ln, toks[1:], 1, "length")[0])
+    if length < 0:
+        raise MocapFormatError(src, ln, f"bone length must be >= 0, got {length}")
+    return length
+
+
+def _parse_dof(src: str, ln: int, toks: list[str]) -> tuple[str, ...]:
+    """A bone's ``dof`` line: distinct channel tokens, lower-cased."""
+    dof = tuple(t.lower() for t in toks[1:])
+    bad = [t for t in dof if t not in _DOF_TOKENS]
+    if bad or not dof or len(set(dof)) != len(dof):
+        raise MocapFormatError(
+            src,
+            ln,
+            f"dof must list distinct {' '.join(_DOF_TOKENS)}, got "
+            f"{' '.join(toks[1:])!r}",
+        )
+    return dof
+
+
 def _parse_bone(src: str, lines: _Lines, begin_line: int) -> Bone:
     fields: dict = {}
     limits: list[tuple[float, float]] = []
@@ -378,26 +400,12 @@ def _parse_bone(src: str, lines: _Lines, begin_line: int) -> Bone:
             d = _floats(src, ln, toks[1:], 3, "direction")
             fields["direction"] = d
         elif key == "length":
-            length = float(_floats(src, ln, toks[1:], 1, "length")[0])
-            if length < 0:
-                raise MocapFormatError(
-                    src, ln, f"bone length must be >= 0, got {length}"
-                )
-            fields["length"] = length
+            fields["length"] = _parse_length(src, ln, toks)
         elif key == "axis":
             fields["axis"] = _floats(src, ln, toks[1:4], 3, "axis")
             fields["axis_order"] = _axis_order(src, ln, toks[4:])
         elif key == "dof":
-            dof = tuple(t.lower() for t in toks[1:])
-            bad = [t for t in dof if t not in _DOF_TOKENS]
-            if bad or not dof or len(set(dof)) != len(dof):
-                raise MocapFormatError(
-                    src,
-                    ln,
-                    f"dof must list distinct {' '.join(_DOF_TOKENS)}, got "
-                    f"{' '.join(toks[1:])!r}",
-                )
-            fields["dof"] = dof
+            fields["dof"] = _parse_dof(src, ln, toks)
         elif key == "limits":
             limits_line = ln
             limits.extend(_parse_limits(src, ln, text[len(toks[0]) :]))
@@ -507,6 +515,38 @@ def _check_tree(
         )
 
 
+def _section_lines(lines: _Lines) -> list[str]:
+    """The raw lines up to the next ``:section`` keyword (``:documentation``)."""
+    out = []
+    while (nxt := lines.peek()) is not None and not nxt[1][0].startswith(":"):
+        out.append(lines.next()[2])
+    return out
+
+
+def _parse_bonedata(src: str, lines: _Lines) -> list[Bone]:
+    """The ``begin … end`` bone blocks of a ``:bonedata`` section."""
+    bones = []
+    while (nxt := lines.peek()) is not None and not nxt[1][0].startswith(":"):
+        bln, btoks, _ = lines.next()
+        if btoks[0].lower() != "begin":
+            raise MocapFormatError(src, bln, f"expected 'begin', got {btoks[0]!r}")
+        bones.append(_parse_bone(src, lines, bln))
+    return bones
+
+
+def _bone_names(src: str, ln: int, bones: list[Bone]) -> set[str]:
+    """The bones' names, refusing duplicates and a bone called ``root``."""
+    names = {b.name for b in bones}
+    if len(names) != len(bones):
+        dup = sorted(
+            {b.name for b in bones if [c.name for c in bones].count(b.name) > 1}
+        )
+        raise MocapFormatError(src, ln, f"duplicate bone name(s): {', '.join(dup)}")
+    if "root" in names:
+        raise MocapFormatError(src, ln, "a bone may not be called 'root'")
+    return names
+
+
 def parse_asf(text: str, *, source: str | Path = "<string>") -> Skeleton:
     """Parse ASF text.
 
@@ -547,30 +587,14 @@ def parse_asf(text: str, *, source: str | Path = "<string>") -> Skeleton:
         elif key == ":units":
             units = _parse_units(src, lines)
         elif key == ":documentation":
-            while (nxt := lines.peek()) is not None and not nxt[1][0].startswith(":"):
-                doc.append(lines.next()[2])
+            doc.extend(_section_lines(lines))
         elif key == ":root":
             root = _parse_root(src, lines)
         elif key == ":bonedata":
-            while (nxt := lines.peek()) is not None and not nxt[1][0].startswith(":"):
-                bln, btoks, _ = lines.next()
-                if btoks[0].lower() != "begin":
-                    raise MocapFormatError(
-                        src, bln, f"expected 'begin', got {btoks[0]!r}"
-                    )
-                bones.append(_parse_bone(src, lines, bln))
+            bones.extend(_parse_bonedata(src, lines))
         elif key == ":hierarchy":
             hierarchy_line = ln
-            names = {b.name for b in bones}
-            if len(names) != len(bones):
-                dup = sorted(
-                    {b.name for b in bones if [c.name for c in bones].count(b.name) > 1}
-                )
-                raise MocapFormatError(
-                    src, ln, f"duplicate bone name(s): {', '.join(dup)}"
-                )
-            if "root" in names:
-                raise MocapFormatError(src, ln, "a bone may not be called 'root'")
+            names = _bone_names(src, ln, bones)
             hierarchy, where = _parse_hierarchy(src, lines, names | {"root"})
         else:
             raise MocapFormatError(src, ln, f"unknown ASF section {toks[0]!r}")
