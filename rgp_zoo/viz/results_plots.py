@@ -10,6 +10,7 @@ backend and silence the all-NaN warnings of empty cells.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -230,12 +231,7 @@ def plot_calibration(ds, path: Path, show: list[int]) -> Path:  # noqa: ANN001
     fig, axes = plt.subplots(
         2 * rows, cols, figsize=(max(4 * cols, 10), 7.4 * rows + 1.2), squeeze=False
     )
-    lv = ds["level"].values
-    li = int(np.argmin(np.abs(lv - 0.9)))
-    raw, cal = seed_mean(ds, "coverage"), seed_mean(ds, "coverage_cal")
-    step_raw = seed_mean(ds, "coverage_per_step")[..., li]
-    step_cal = seed_mean(ds, "coverage_cal_h_per_step")[..., li]
-    h = ds["horizon"].values
+    curves = _CalibrationCurves.of(ds, datasets, presets)
     drawn: set[int] = set()
     for j in range(rows * cols):
         r, c = 2 * (j // cols), j % cols
@@ -244,36 +240,7 @@ def plot_calibration(ds, path: Path, show: list[int]) -> Path:  # noqa: ANN001
             top.set_visible(False)
             bottom.set_visible(False)
             continue
-        k = show[j]
-        top.plot([0, 1], [0, 1], color="grey", lw=0.8)
-        bottom.axhline(lv[li], color="grey", lw=0.8)
-        for pi in range(len(presets)):
-            if not np.isfinite(cal[pi, k]).any():
-                continue
-            st = preset_style(pi, len(presets))
-            top.plot(lv, raw[pi, k], marker="o", lw=1, **st)
-            top.plot(lv, cal[pi, k], marker="s", lw=1, **{**st, "linestyle": "--"})
-            # a single test sequence gives 0/1 per step: a moving mean of 1/15 of
-            # the horizon shows the trend
-            w = max(1, int(np.isfinite(step_raw[pi, k]).sum()) // 15)
-            bottom.plot(h, smooth(step_raw[pi, k], w), lw=1, **st)
-            bottom.plot(
-                h, smooth(step_cal[pi, k], w), lw=1, **{**st, "linestyle": "--"}
-            )
-            drawn.add(pi)
-        top.set(
-            title=f"{datasets[k]}: reliability",
-            xlabel="nominal coverage",
-            ylabel="observed coverage",
-            xlim=(0, 1.02),
-            ylim=(0, 1.02),
-        )
-        bottom.set(
-            title=f"{datasets[k]}: {round(100 * lv[li])} % coverage by step",
-            xlabel="steps after the seed window",
-            ylabel="observed coverage",
-            ylim=(0, 1.02),
-        )
+        curves.draw(top, bottom, show[j], drawn)
     suptitle(
         fig, f"suite {suite}: calibration on the test sequences, raw and recalibrated"
     )
@@ -288,3 +255,77 @@ def plot_calibration(ds, path: Path, show: list[int]) -> Path:  # noqa: ANN001
     out = finish(fig, path)
     plt.close(fig)
     return out
+
+
+@dataclass(frozen=True)
+class _CalibrationCurves:
+    """The seed means :func:`plot_calibration` draws, and one dataset's panels.
+
+    Attributes:
+        datasets: the dataset names.
+        presets: the preset names.
+        levels: the coverage levels ``(K,)``.
+        li: the index of the level closest to 0.9 (the bottom panels').
+        raw: raw coverage ``(preset, dataset, K)``.
+        cal: coverage under the single factor, same shape.
+        step_raw: raw coverage per step at ``levels[li]`` ``(preset, dataset, H)``.
+        step_cal: the same under the per-step factors.
+        horizon: the steps ``(H,)``.
+    """
+
+    datasets: list[str]
+    presets: list[str]
+    levels: np.ndarray
+    li: int
+    raw: np.ndarray
+    cal: np.ndarray
+    step_raw: np.ndarray
+    step_cal: np.ndarray
+    horizon: np.ndarray
+
+    @classmethod
+    def of(cls, ds, datasets: list[str], presets: list[str]) -> _CalibrationCurves:  # noqa: ANN001
+        """The curves of a ``results.nc`` Dataset with recalibrated scores."""
+        lv = ds["level"].values
+        li = int(np.argmin(np.abs(lv - 0.9)))
+        raw, cal = seed_mean(ds, "coverage"), seed_mean(ds, "coverage_cal")
+        step_raw = seed_mean(ds, "coverage_per_step")[..., li]
+        step_cal = seed_mean(ds, "coverage_cal_h_per_step")[..., li]
+        h = ds["horizon"].values
+        return cls(datasets, presets, lv, li, raw, cal, step_raw, step_cal, h)
+
+    def draw(self, top, bottom, k: int, drawn: set[int]) -> None:  # noqa: ANN001
+        """Dataset ``k``'s reliability (``top``) and coverage by step (``bottom``).
+
+        Adds the presets drawn (those with calibrated scores) to ``drawn``.
+        """
+        lv, li, h, n = self.levels, self.li, self.horizon, len(self.presets)
+        top.plot([0, 1], [0, 1], color="grey", lw=0.8)
+        bottom.axhline(lv[li], color="grey", lw=0.8)
+        for pi in range(n):
+            if not np.isfinite(self.cal[pi, k]).any():
+                continue
+            st = preset_style(pi, n)
+            top.plot(lv, self.raw[pi, k], marker="o", lw=1, **st)
+            top.plot(lv, self.cal[pi, k], marker="s", lw=1, **{**st, "linestyle": "--"})
+            # a single test sequence gives 0/1 per step: a moving mean of 1/15 of
+            # the horizon shows the trend
+            w = max(1, int(np.isfinite(self.step_raw[pi, k]).sum()) // 15)
+            bottom.plot(h, smooth(self.step_raw[pi, k], w), lw=1, **st)
+            bottom.plot(
+                h, smooth(self.step_cal[pi, k], w), lw=1, **{**st, "linestyle": "--"}
+            )
+            drawn.add(pi)
+        top.set(
+            title=f"{self.datasets[k]}: reliability",
+            xlabel="nominal coverage",
+            ylabel="observed coverage",
+            xlim=(0, 1.02),
+            ylim=(0, 1.02),
+        )
+        bottom.set(
+            title=f"{self.datasets[k]}: {round(100 * lv[li])} % coverage by step",
+            xlabel="steps after the seed window",
+            ylabel="observed coverage",
+            ylim=(0, 1.02),
+        )
