@@ -16,7 +16,10 @@ probabilistic task a recalibration step that **never reads the test split**:
    statistics, ``num_paths`` paths, the suite's horizon; draws seeded by
    ``calibration/<name>``). ``"loo"``: for each training
    sequence, the preset is fitted on the others and that sequence is simulated
-   from its first ``L`` frames (``N`` fits; needs ``N ≥ 2``).
+   from its first ``L`` frames (``N`` fits; needs ``N ≥ 2``). With
+   ``restart_pooling = "ensemble"`` every refit keeps all its starts and the
+   held-out parts are simulated with their pooled paths, as the test sequences
+   (:func:`~rgp_zoo.bench.forecasting.predict_pooled`).
 2. **Factors** (:mod:`rgp_zoo.metrics.recalibration`), from the calibration
    forecasts in honest units over the channels that move in training (the
    spread-based scores' channels): a single factor ``s`` minimising the
@@ -59,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from rgp_zoo.bench.forecasting import fit_preset, simulate_honest
+from rgp_zoo.bench.forecasting import ensemble_of, fit_preset, simulate_honest
 from rgp_zoo.bench.scoring import moving_channels, score_paths
 from rgp_zoo.bench.units import delayed_batch, mean_or_nan
 from rgp_zoo.data.sequence import SequenceBatch
@@ -286,6 +289,7 @@ def fit_calibration(
     horizon: int | None,
     levels: tuple[float, ...],
     restarts: int = 1,
+    restart_pooling: str = "best",
 ) -> Calibration:
     """Fit the spread factors of one task from its training data.
 
@@ -300,6 +304,8 @@ def fit_calibration(
         horizon: the suite's cap on simulated steps.
         levels: coverage levels (the criterion's).
         restarts: fit starts, as the task's.
+        restart_pooling: as the task's: ``"ensemble"`` simulates each held-out
+            part with the pooled paths of all ``restarts`` starts of its refit.
 
     Raises:
         CalibrationError: see :func:`calibration_folds`, or no calibration
@@ -316,6 +322,7 @@ def fit_calibration(
         num_paths=num_paths,
         horizon=horizon,
         restarts=restarts,
+        restart_pooling=restart_pooling,
     )
     if not held:
         raise CalibrationError(
@@ -352,6 +359,7 @@ def _held_out_forecasts(
     num_paths: int,
     horizon: int | None,
     restarts: int,
+    restart_pooling: str,
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[str]]:
     """Fit on each fold and simulate its held-out part.
 
@@ -363,14 +371,14 @@ def _held_out_forecasts(
     held: list[tuple[np.ndarray, np.ndarray]] = []
     names: list[str] = []
     for fit_on, simulate in calibration_folds(train, settings, L):
-        fitted = fit_preset(
+        fitted, starts, *_ = fit_preset(
             architecture,
             preset,
             fit_on,
             train_config=train_config,
             seed=seed,
             restarts=restarts,
-        )[0]
+        )
         sims = simulate_honest(
             architecture,
             fitted,
@@ -381,6 +389,7 @@ def _held_out_forecasts(
             num_paths=num_paths,
             horizon=horizon,
             seed_prefix="calibration/",
+            ensemble=ensemble_of(starts, restart_pooling),
         )
         moving = moving_channels(delayed_batch(fit_on, preset.protocol))
         held += _moving_held_out(sims, moving, L)

@@ -5,12 +5,24 @@
 (:mod:`rgp_zoo.bench.protocol`) and the recalibration fit
 (:mod:`rgp_zoo.bench.calibration`); :func:`k_step_scores` re-seeds every ``k``
 steps.
+
+Every forecast goes through :func:`predict_pooled`. With ``restart_pooling =
+"best"`` it simulates the chosen start alone, as a single-start task; with
+``"ensemble"`` it pools the sample paths of every start (:func:`ensemble_of`),
+a uniform mixture over the ``N`` fitted models that carries the spread between
+their local optima (a deep ensemble over restarts). The ``S`` paths are split
+as evenly as possible (:func:`path_shares`: ``S // N`` each, the remainder to
+the first starts), and start ``r`` draws with ``restart_seeds(seed, N)[r]``,
+``seed`` the forecast's own seed: start 0 keeps it, so ``N = 1`` is the
+single-start forecast bit for bit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections.abc import Sequence as SequenceABC
 from typing import Any
 
 import numpy as np
@@ -31,12 +43,21 @@ from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.infer.training import fit_model
 
 __all__ = [
+    "RESTART_POOLINGS",
     "best_start",
+    "check_restart_pooling",
+    "ensemble_of",
     "fit_preset",
     "k_step_scores",
+    "path_shares",
+    "predict_pooled",
     "restart_seeds",
     "simulate_honest",
 ]
+
+# what a task forecasts with when it fits several starts: the best training ELBO's
+# start alone (the default), or the pooled paths of every start
+RESTART_POOLINGS = ("best", "ensemble")
 
 
 def fit_preset(
@@ -77,11 +98,95 @@ def fit_preset(
 
 
 def restart_seeds(seed: int, restarts: int) -> list[int]:
-    """Fit seeds of ``restarts`` starts: the task seed first, then stable hashes.
+    """Seeds of ``restarts`` starts from one seed: ``seed`` first, then stable hashes.
 
-    Start 0 is the single-start fit, so ``restarts = 1`` reproduces it.
+    The fit seeds from the task seed, and in an ensemble each start's draw seeds
+    from a forecast's seed (:func:`predict_pooled`). Start 0 keeps ``seed``, so
+    ``restarts = 1`` reproduces the single start.
     """
     return [seed] + [sequence_seed(seed, f"restart/{r}") for r in range(1, restarts)]
+
+
+def check_restart_pooling(pooling: Any, restarts: int, num_paths: int) -> None:
+    """Refuse an unknown ``restart_pooling``, or an ensemble with too few paths.
+
+    Raises:
+        ConfigError: ``pooling`` not one of :data:`RESTART_POOLINGS`, or
+            ``"ensemble"`` with ``num_paths < restarts`` (a start without paths).
+    """
+    from rgp_zoo.models.base import ConfigError
+
+    if pooling not in RESTART_POOLINGS:
+        raise ConfigError(
+            f"restart_pooling must be one of {list(RESTART_POOLINGS)}, got {pooling!r}"
+        )
+    if pooling == "ensemble" and num_paths < restarts:
+        raise ConfigError(
+            f"restart_pooling = 'ensemble' gives every start at least one path, so "
+            f"it needs num_paths >= restarts; got num_paths = {num_paths} and "
+            f"restarts = {restarts}"
+        )
+
+
+def ensemble_of(starts: list[Any], pooling: str) -> list[Any] | None:
+    """The fitted models whose paths are pooled: every start, or ``None`` (best)."""
+    return list(starts) if pooling == "ensemble" else None
+
+
+def path_shares(num_paths: int, n: int) -> list[int]:
+    """Paths per start: ``num_paths // n`` each, the remainder to the first starts."""
+    q, r = divmod(num_paths, n)
+    return [q + (i < r) for i in range(n)]
+
+
+def predict_pooled(
+    architecture: Any,
+    models: SequenceABC[Any],
+    sequence: Sequence,
+    *,
+    num_paths: int,
+    seed: int,
+    **kw: Any,
+) -> Any:
+    """``architecture.predict`` of a uniform mixture over ``models``.
+
+    Model ``r`` simulates ``path_shares(num_paths, N)[r]`` paths with seed
+    ``restart_seeds(seed, N)[r]``; the paths (and latent paths, where every model
+    has them) are concatenated in model order. One model is its own
+    ``predict`` unchanged. A point forecast (``deterministic``: one path whatever
+    ``num_paths``) is not pooled: the first model's stands, as a mixture of point
+    masses is neither a point forecast nor a predictive spread.
+
+    Args:
+        architecture: registry entry of every model.
+        models: fitted models (at least one), in start order.
+        sequence: in the models' units.
+        num_paths: S, the pooled paths (at least ``len(models)``).
+        seed: the forecast's seed.
+        **kw: the rest of ``predict``'s arguments (seed length, horizon).
+
+    Returns:
+        A :class:`~rgp_zoo.core.prediction.Prediction` with ``S`` paths.
+    """
+    n = len(models)
+    shares, seeds = path_shares(num_paths, n), restart_seeds(seed, n)
+    first = architecture.predict(
+        models[0], sequence, num_paths=shares[0], seed=seeds[0], **kw
+    )
+    if n == 1 or first.deterministic:
+        return first
+    preds = [first] + [
+        architecture.predict(m, sequence, num_paths=k, seed=s, **kw)
+        for m, k, s in zip(models[1:], shares[1:], seeds[1:], strict=True)
+    ]
+    latent = [p.latent_samples for p in preds]
+    return dataclasses.replace(
+        first,
+        samples=np.concatenate([np.asarray(p.samples) for p in preds], axis=0),
+        latent_samples=None
+        if any(z is None for z in latent)
+        else np.concatenate([np.asarray(z) for z in latent], axis=0),
+    )
 
 
 def best_start(elbos: list[float]) -> int:
@@ -103,6 +208,7 @@ def simulate_honest(
     num_paths: int,
     horizon: int | None,
     seed_prefix: str = "",
+    ensemble: list[Any] | None = None,
 ) -> list[tuple[np.ndarray, np.ndarray, Normaliser, bool]]:
     """Free-simulate ``sequences`` as :func:`score_fitted` does its honest forecasts.
 
@@ -119,6 +225,8 @@ def simulate_honest(
         num_paths: S.
         horizon: cap on simulated steps.
         seed_prefix: keeps these draws apart from the test sequences'.
+        ensemble: fitted models whose paths are pooled instead of ``fitted``'s
+            alone (:func:`predict_pooled`); ``None``: ``fitted`` alone.
 
     Returns:
         Per sequence ``(paths (S, L+H, D), truth (L+H, D), honest normaliser,
@@ -128,6 +236,7 @@ def simulate_honest(
     L = proto.seed_length
     train = delayed_batch(train, proto)
     honest, model = honest_and_model_units(train, sequences, proto)
+    models = [fitted] if ensemble is None else ensemble
     out = []
     for i, seq in enumerate(sequences):
         H = forecast_horizon(seq, L, horizon, "calibration")
@@ -135,8 +244,9 @@ def simulate_honest(
             training_stat_control(seq, honest[i]) if is_derived_control(seq) else seq
         )
         seq_in = delay_inputs(seq_h, resolved_input_delay(proto, seq))
-        pred = architecture.predict(
-            fitted,
+        pred = predict_pooled(
+            architecture,
+            models,
             model[i].transform(seq_in),
             seed_length=L,
             horizon=H,

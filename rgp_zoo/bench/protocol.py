@@ -16,7 +16,11 @@ harness does. For a preset with normalisation scheme ``s`` (``per_sequence``,
    recomputed with the same training statistics. The model is seeded with the first
    ``L`` frames and simulates ``S`` paths for ``H = min(horizon, T − L)`` steps,
    with a seed drawn from the task seed and the sequence's name
-   (:func:`~rgp_zoo.bench.scoring.sequence_seed`).
+   (:func:`~rgp_zoo.bench.scoring.sequence_seed`). With ``restarts = N`` the
+   forecaster is the start of best training ELBO, or with ``restart_pooling =
+   "ensemble"`` the uniform mixture of all ``N`` starts: each simulates its share
+   of the ``S`` paths with its own seed
+   (:func:`~rgp_zoo.bench.forecasting.predict_pooled`) and the paths are pooled.
 3. **Score, one path for every preset.** The paths are mapped back to original
    units and scored by :mod:`rgp_zoo.bench.scoring` under the **honest** protocol
    (training statistics of the sequence's class, simulated frames: ``mse``,
@@ -67,8 +71,12 @@ import numpy as np
 
 from rgp_zoo.bench.calibration import apply_calibration, fit_calibration
 from rgp_zoo.bench.forecasting import (
+    RESTART_POOLINGS,
     best_start,
+    check_restart_pooling,
+    ensemble_of,
     fit_preset,
+    predict_pooled,
     restart_seeds,
     simulate_honest,
 )
@@ -98,6 +106,7 @@ from rgp_zoo.data.sequence import SequenceBatch
 
 __all__ = [
     "PROTOCOL_VERSION",
+    "RESTART_POOLINGS",
     "ProtocolResult",
     "autonomous_control",
     "best_start",
@@ -108,6 +117,7 @@ __all__ = [
     "is_derived_control",
     "resolved_input_delay",
     "fit_preset",
+    "predict_pooled",
     "restart_seeds",
     "score_fitted",
     "seed_centred",
@@ -178,6 +188,7 @@ def evaluate(
     levels: tuple[float, ...],
     skeleton: Any = None,
     restarts: int = 1,
+    restart_pooling: str = "best",
     k_step: int | None = None,
     calibration: Any = None,
 ) -> ProtocolResult:
@@ -201,6 +212,12 @@ def evaluate(
             with the best final training ELBO per observation; the rule, every
             start's ELBO and the chosen start are stored in ``metrics``
             (``restart_elbos``, ``restart_chosen``). Test data plays no part.
+        restart_pooling: ``"best"``: forecast with the chosen start alone;
+            ``"ensemble"``: pool the sample paths of every start, in every
+            forecast the task scores (honest, thesis, autonomous, ``k``-step) and
+            in the calibration refits, which fit all starts too
+            (:func:`~rgp_zoo.bench.forecasting.predict_pooled`). The ELBO columns
+            stay the chosen start's.
         k_step: also score ``k``-step-ahead forecasts (see :func:`score_fitted`).
         calibration: a :class:`~rgp_zoo.bench.calibration.CalibrationSettings`:
             fit spread factors on the training data only
@@ -209,11 +226,14 @@ def evaluate(
             ``None``: none. Point forecasts are left uncalibrated (NaN).
 
     Raises:
-        ConfigError: ``restarts`` is not a positive integer.
+        ConfigError: ``restarts`` is not a positive integer, or
+            ``restart_pooling`` is unknown or an ensemble has fewer paths than
+            starts.
         CalibrationError: no training sequence can give a calibration forecast.
         Whatever fitting or prediction raises (the runner records it).
     """
     _check_restarts(restarts)
+    check_restart_pooling(restart_pooling, restarts, num_paths)
     fit = {"train_config": train_config, "restarts": restarts}
     sim = {"seed": seed, "num_paths": num_paths, "horizon": horizon, "levels": levels}
     fitted, starts, elbos, chosen, fit_wall = fit_preset(
@@ -227,11 +247,15 @@ def evaluate(
         test,
         skeleton=skeleton,
         k_step=k_step,
+        ensemble=ensemble_of(starts, restart_pooling),
         **sim,
     )
     _record_fit(result, starts, fit_wall, restarts, elbos, chosen)
     if calibration is not None:
-        _calibrate(result, architecture, preset, train, calibration, **fit, **sim)
+        pool = {"restart_pooling": restart_pooling}
+        _calibrate(
+            result, architecture, preset, train, calibration, **fit, **pool, **sim
+        )
     return result
 
 
@@ -292,6 +316,7 @@ def score_fitted(
     levels: tuple[float, ...],
     skeleton: Any = None,
     k_step: int | None = None,
+    ensemble: list[Any] | None = None,
 ) -> ProtocolResult:
     """Score an already fitted model on ``test`` with the harness's protocol.
 
@@ -319,6 +344,10 @@ def score_fitted(
             simulates ``min(k, T − t)`` steps; the segments are pooled into
             ``kstep_mse``/``kstep_rmse``/``kstep_nlpd``/``kstep_crps``/
             ``kstep_coverage`` (honest units) and ``kstep_rmse_original``.
+        ensemble: fitted models (every start of one fit, ``fitted`` among them)
+            whose sample paths are pooled in every forecast instead of
+            ``fitted``'s alone (:func:`~rgp_zoo.bench.forecasting.predict_pooled`);
+            ``None``: ``fitted`` alone. The ELBO and timings stay ``fitted``'s.
 
     Returns:
         A :class:`ProtocolResult` (timings of the fit taken from ``fitted``).
@@ -329,7 +358,7 @@ def score_fitted(
     proto = preset.protocol
     train = delayed_batch(train, proto)  # controls as the model was trained
     units = TestUnits.of(train, test, proto)
-    simulate = Simulator(architecture, fitted)
+    simulate = Simulator(architecture, fitted, ensemble)
     acc = SequenceScores()
     for i, seq in enumerate(test):
         score_sequence(

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rgp_zoo.bench.forecasting import k_step_scores
+from rgp_zoo.bench.forecasting import k_step_scores, predict_pooled
 from rgp_zoo.bench.scoring import (
     PLAUSIBILITY_SCORES,
     is_frozen,
@@ -98,10 +98,18 @@ class TestUnits:
 
 
 class Simulator:
-    """``architecture.predict`` in original units, timed; notes point forecasts."""
+    """``architecture.predict`` in original units, timed; notes point forecasts.
 
-    def __init__(self, architecture: Any, fitted: Any) -> None:
+    ``ensemble``: fitted models whose paths are pooled instead of ``fitted``'s
+    alone (:func:`~rgp_zoo.bench.forecasting.predict_pooled`); ``None``:
+    ``fitted`` alone.
+    """
+
+    def __init__(
+        self, architecture: Any, fitted: Any, ensemble: list[Any] | None = None
+    ) -> None:
         self.architecture, self.fitted = architecture, fitted
+        self.models = [fitted] if ensemble is None else ensemble
         self.seconds = 0.0
         self.deterministic = False
 
@@ -110,7 +118,9 @@ class Simulator:
     ) -> tuple[Any, np.ndarray]:
         """Simulate ``seq_in`` read in ``norm``'s units; paths in original units."""
         t1 = time.perf_counter()
-        pred = self.architecture.predict(self.fitted, norm.transform(seq_in), **kw)
+        pred = predict_pooled(
+            self.architecture, self.models, norm.transform(seq_in), **kw
+        )
         self.seconds += time.perf_counter() - t1
         self.deterministic = self.deterministic or bool(pred.deterministic)
         return pred, norm.inverse_y(np.asarray(pred.samples, dtype=np.float64))
