@@ -4,7 +4,7 @@ Commands::
 
     python -m rgp_zoo.bench                     # = run --suite quick, then the table
     python -m rgp_zoo.bench run --suite NAME|FILE.toml [--out DIR] [--seeds N]
-        [--restarts N]
+        [--restarts N] [--restart-pooling best|ensemble]
         [--only PATTERN] [--jobs N] [--executor local|process|dask]
         [--scheduler tcp://HOST:PORT] [--scheduler-timeout S] [--keep-going]
         [--retry-failed] [--timeout S] [--data-dir DIR] [--presets-dir DIR]
@@ -141,6 +141,13 @@ def _add_run_selection(r: argparse.ArgumentParser) -> None:
         default=None,
         help="fit N starts per task and keep the best training ELBO (overrides "
         "the suite's restarts; the ELBOs and the chosen start are stored)",
+    )
+    r.add_argument(
+        "--restart-pooling",
+        default=None,
+        metavar="best|ensemble",
+        help="forecast with the best start alone or pool every start's sample "
+        "paths (overrides the suite's restart_pooling)",
     )
     r.add_argument(
         "--only",
@@ -291,6 +298,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         suite = dataclasses.replace(suite, seeds=args.seeds)
     if args.restarts is not None:
         suite = dataclasses.replace(suite, restarts=args.restarts)
+    if args.restart_pooling is not None:
+        suite = dataclasses.replace(suite, restart_pooling=args.restart_pooling)
+    suite.check_restart_pooling()  # the overrides too, before any data is loaded
     out = Path(args.out or Path("bench-results") / suite.name)
     # fail fast, before any data is loaded
     check_output_folder(out)

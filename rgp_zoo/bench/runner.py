@@ -216,6 +216,7 @@ def build_payloads(
                     commit=commit,
                     skeleton=getattr(plan.datasets[d], "skeleton", None),
                     restarts=suite.restarts,
+                    restart_pooling=suite.restart_pooling,
                     k_step=suite.k_step,
                     calibration=suite.calibration_settings,
                 )
@@ -524,6 +525,9 @@ def _results_attrs(
     cal = suite.calibration_settings
     if cal is not None:  # only then: older results keep their attributes
         attrs["calibration"] = {"method": cal.method, "fraction": cal.fraction}
+    if suite.restart_pooling != "best":  # only then: older results keep their attrs
+        attrs["restart_pooling"] = suite.restart_pooling
+        attrs["restarts"] = suite.restarts
     if suite.preset_seeds:
         attrs["preset_seeds"] = {
             p: suite.seeds_for(p) for p in sorted(suite.preset_seeds)

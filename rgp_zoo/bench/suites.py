@@ -46,6 +46,7 @@ _SUITE_KEYS: dict[str, Any] = {
     "train": dict,
     "custom_datasets": dict,
     "restarts": int,
+    "restart_pooling": str,
     "k_step": int,
     "test_centring": str,
     "calibration": str,
@@ -79,6 +80,10 @@ class Suite:
             ``seeds``, for expensive presets; the tables' ``n`` shows it).
         restarts: fit starts per task; the best training ELBO is kept
             (:func:`rgp_zoo.bench.protocol.evaluate`; ``--restarts`` overrides).
+        restart_pooling: what the starts forecast with: ``"best"`` the start of
+            best training ELBO alone, ``"ensemble"`` the pooled sample paths of
+            every start (:func:`rgp_zoo.bench.forecasting.predict_pooled`;
+            ``--restart-pooling`` overrides).
         k_step: also score ``k``-step-ahead forecasts (``None``: free simulation
             only; system identification uses 50, as PR-SSM and EnVI).
         test_centring: replaces the ``[protocol] test_centring`` of every preset
@@ -117,6 +122,7 @@ class Suite:
     preset_seeds: dict[str, int] = field(default_factory=dict)
     custom_datasets: dict[str, Any] = field(default_factory=dict)
     restarts: int = 1
+    restart_pooling: str = "best"
     k_step: int | None = None
     test_centring: str | None = None
     calibration: str | None = None
@@ -156,12 +162,30 @@ class Suite:
             out["lags"] = self.lags
         if self.restarts != 1:
             out["restarts"] = self.restarts
+        if self.restart_pooling != "best":  # only when set: old hashes stay valid
+            out["restart_pooling"] = self.restart_pooling
         if self.k_step is not None:
             out["k_step"] = self.k_step
         settings = self.calibration_settings
         if settings is not None:
             out.update(settings.identity())
         return out
+
+    def check_restart_pooling(self) -> None:
+        """Refuse an unknown ``restart_pooling`` or an ensemble short of paths.
+
+        For suites changed after parsing (``--restarts``, ``--restart-pooling``).
+
+        Raises:
+            SpecError: see :func:`rgp_zoo.bench.forecasting.check_restart_pooling`.
+        """
+        from rgp_zoo.bench.forecasting import check_restart_pooling
+        from rgp_zoo.models.base import ConfigError
+
+        try:
+            check_restart_pooling(self.restart_pooling, self.restarts, self.num_paths)
+        except ConfigError as exc:
+            raise SpecError(f"suite {self.name!r}: {exc}") from None
 
     @property
     def calibration_settings(self) -> Any:
@@ -269,6 +293,7 @@ def parse_suite(
             f"{list(TEST_CENTRINGS)}, got {data['test_centring']!r}"
         )
     _check_calibration(path, text, data)
+    _check_restart_pooling(path, text, data)
     budget = _budget(path, text, data)
     return Suite(
         name=data["name"],
@@ -286,6 +311,7 @@ def parse_suite(
         preset_seeds=dict(preset_seeds),
         custom_datasets=custom,
         restarts=data.get("restarts", 1),
+        restart_pooling=data.get("restart_pooling", "best"),
         k_step=data.get("k_step"),
         test_centring=data.get("test_centring"),
         calibration=data.get("calibration"),
@@ -482,6 +508,21 @@ def _check_calibration(path, text, data: dict[str, Any]) -> None:  # noqa: ANN00
             raise SpecError(
                 f"{where(path, text, 'calibration_fraction')}: {exc}"
             ) from None
+
+
+def _check_restart_pooling(path, text, data: dict[str, Any]) -> None:  # noqa: ANN001
+    """``restart_pooling`` names a rule; an ensemble has a path for every start."""
+    from rgp_zoo.bench.forecasting import check_restart_pooling
+    from rgp_zoo.models.base import ConfigError
+
+    try:
+        check_restart_pooling(
+            data.get("restart_pooling", "best"),
+            data.get("restarts", 1),
+            data.get("num_paths", Suite.num_paths),
+        )
+    except ConfigError as exc:
+        raise SpecError(f"{where(path, text, 'restart_pooling')}: {exc}") from None
 
 
 def _custom_datasets(path, text, tables: dict[str, Any]) -> dict[str, Any]:  # noqa: ANN001

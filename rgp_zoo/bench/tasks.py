@@ -96,6 +96,7 @@ class TaskPayload:
     commit: str = ""
     skeleton: Any = None
     restarts: int = 1
+    restart_pooling: str = "best"
     k_step: int | None = None
     calibration: Any = None
 
@@ -135,7 +136,7 @@ class _SoftTimeout:
 def base_record(payload: TaskPayload) -> dict[str, Any]:
     """The identifying part of a task's record."""
     t = payload.task
-    return {
+    rec: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "key": {"preset": t.preset, "dataset": t.dataset, "seed": t.seed_index},
         "task_seed": t.seed,
@@ -160,6 +161,9 @@ def base_record(payload: TaskPayload) -> dict[str, Any]:
         "per_sequence": {},
         "deterministic": False,
     }
+    if payload.restart_pooling != "best":  # only then: old records keep their keys
+        rec["restart_pooling"] = payload.restart_pooling
+    return rec
 
 
 def timeout_record(payload: TaskPayload, seconds: float, how: str) -> dict[str, Any]:
@@ -207,6 +211,7 @@ def execute_task(payload: TaskPayload) -> tuple[dict[str, Any], dict | None]:
                 levels=payload.levels,
                 skeleton=payload.skeleton,
                 restarts=payload.restarts,
+                restart_pooling=payload.restart_pooling,
                 k_step=payload.k_step,
                 calibration=payload.calibration,
             )
