@@ -78,25 +78,4 @@ def __getattr__(name: str) -> Any:
     return value
 
 
-__all__ = [
-    "ENV",
-    "PACK_MAX_SIZE",
-    "CompiledCache",
-    "ParamPacking",
-    "SoftplusTrilTransform",
-    "diagonal",
-    "enabled",
-    "fast_path",
-    "gru_states",
-    "inverse_factor",
-    "pack_limit",
-    "place_strict_lower",
-    "quadratic_traces",
-    "recurrence",
-    "site_keys",
-    "softplus_tril",
-    "split_mlp",
-    "standard_normal",
-    "strict_lower",
-    "warn_batched_cholesky_hazard",
-]
+__all__ = sorted(_HOMES)

@@ -198,8 +198,17 @@ def _kernel_dataclass(*fields: str):  # noqa: ANN202
     return wrap
 
 
+class _Stationary(Kernel):
+    """A stationary kernel of variance σ²: ``k(x, x) = σ²`` (the ``variance`` field)."""
+
+    stationary: ClassVar[bool] = True
+
+    def diag(self, X):  # noqa: ANN001, ANN201, D102
+        return jnp.full(X.shape[:-1], self.variance, dtype=X.dtype)
+
+
 @_kernel_dataclass("lengthscale", "variance")
-class RBF(Kernel):
+class RBF(_Stationary):
     """Squared exponential ``σ² exp(−½ Σ_d (x_d − x'_d)²/ℓ_d²)`` (ARD).
 
     Attributes:
@@ -209,17 +218,13 @@ class RBF(Kernel):
 
     lengthscale: Any = 1.0
     variance: Any = 1.0
-    stationary: ClassVar[bool] = True
 
     def __call__(self, X1, X2):  # noqa: ANN001, ANN204, D102
         return self.variance * jnp.exp(-0.5 * _scaled_sqdist(X1, X2, self.lengthscale))
 
-    def diag(self, X):  # noqa: ANN001, ANN201, D102
-        return jnp.full(X.shape[:-1], self.variance, dtype=X.dtype)
-
 
 @_kernel_dataclass("lengthscale", "variance")
-class Matern52(Kernel):
+class Matern52(_Stationary):
     """Matérn 5/2 ``σ² (1 + √5 r + 5r²/3) exp(−√5 r)``, ``r² = Σ_d (x_d − x'_d)²/ℓ_d²``.
 
     Attributes:
@@ -229,7 +234,6 @@ class Matern52(Kernel):
 
     lengthscale: Any = 1.0
     variance: Any = 1.0
-    stationary: ClassVar[bool] = True
 
     def __call__(self, X1, X2):  # noqa: ANN001, ANN204, D102
         d2 = _scaled_sqdist(X1, X2, self.lengthscale)
@@ -238,9 +242,6 @@ class Matern52(Kernel):
         r = jnp.where(positive, jnp.sqrt(jnp.where(positive, d2, 1.0)), 0.0)
         s5r = jnp.sqrt(5.0) * r
         return self.variance * (1.0 + s5r + 5.0 / 3.0 * d2) * jnp.exp(-s5r)
-
-    def diag(self, X):  # noqa: ANN001, ANN201, D102
-        return jnp.full(X.shape[:-1], self.variance, dtype=X.dtype)
 
 
 @_kernel_dataclass("lengthscale", "variance")
