@@ -41,6 +41,7 @@ import subprocess
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -78,7 +79,78 @@ PHASE_COLOURS = {"seed": "0.4", "walk": "tab:green", "blend": "tab:orange",
                  "run": "tab:purple"}
 
 
-def _phases(T: int, switch: int, blend: int, seed_length: int = 20) -> list[str]:
+def train_config(steps: int, lr: float | None) -> TrainConfig:
+    """The staged schedule: 0.05 / 0.02 (noise frozen) / 0.01 over a fifth, a fifth
+    and the rest of ``steps``; with ``lr``, half the steps at ``lr`` and half at
+    ``lr / 4`` (benchmarks/cmu_walk_latent.py)."""
+    s = steps
+    if lr is None:
+        stages = (
+            Stage(steps=s // 5, learning_rate=0.05),
+            Stage(steps=s // 5, learning_rate=0.02, freeze=("noise",)),
+            Stage(steps=s - 2 * (s // 5), learning_rate=0.01),
+        )
+    else:
+        stages = (Stage(steps=s // 2, learning_rate=lr),
+                  Stage(steps=s - s // 2, learning_rate=lr / 4))
+    return TrainConfig(stages=stages)
+
+
+def base_config_from_args(args: argparse.Namespace) -> dict:
+    """The base's config: ``--base-config`` JSON or :data:`BASE_CONFIGS`, with
+    ``--control-to-emission`` applied (latent RGP only)."""
+    if args.base not in BASE_CONFIGS and args.base_config is None:
+        raise SystemExit(f"--base {args.base} needs --base-config")
+    base_config = (json.loads(args.base_config) if args.base_config is not None
+                   else dict(BASE_CONFIGS[args.base]))
+    if args.control_to_emission:
+        if args.base != "latent_rgp":
+            raise SystemExit("--control-to-emission is an option of --base latent_rgp")
+        base_config["control_to_emission"] = True
+    return base_config
+
+
+def fit_mixed(
+    ds: Any, args: argparse.Namespace, base_config: dict, seed: int
+) -> tuple[Any, dict[str, Any], float]:
+    """Train the mixed model on the dataset's training sequences.
+
+    Returns:
+        ``(fitted model, class -> the normaliser of its training sequences, fit
+        seconds)``.
+    """
+    norms_train = fit_normalisers(ds.train, args.normalisation, normalise_u=False)
+    train = normalise_batch(ds.train, norms_train)
+    by_class = {s.label: n for s, n in zip(ds.train, norms_train, strict=True)}
+    cfg = Config(base=args.base, base_config=base_config, classes=("walk", "run"))
+    t0 = time.perf_counter()
+    fitted = fit_model(get_architecture("mixed"), train, cfg,
+                       train_config(args.steps, args.lr), seed=seed)
+    return fitted, by_class, time.perf_counter() - t0
+
+
+def add_model_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options that say which mixed model is trained and how it is switched
+    (shared with benchmarks/transition_ablation.py)."""
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--base", default="gp_narx")
+    ap.add_argument("--base-config", default=None,
+                    help="the base's config as JSON (default: BASE_CONFIGS[base])")
+    ap.add_argument("--control-to-emission", action="store_true",
+                    help="latent_rgp: the control enters the observation layer too")
+    ap.add_argument("--normalisation", choices=("per_class", "global"),
+                    default="per_class")
+    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--lr", type=float, default=None,
+                    help="two stages, half the steps at LR and half at LR/4 "
+                    "(benchmarks/cmu_walk_latent.py); default: the staged GP-NARX "
+                    "schedule 0.05 / 0.02 (noise frozen) / 0.01")
+    ap.add_argument("--switch", type=int, default=60)
+    ap.add_argument("--blend", type=int, default=15)
+    ap.add_argument("--horizon", type=int, default=200)
+
+
+def frame_phases(T: int, switch: int, blend: int, seed_length: int = 20) -> list[str]:
     """Phase of each synthesised frame: the true seed, walk, blend, run."""
     out = []
     for t in range(T):
@@ -124,23 +196,8 @@ def _hip_channels(names: tuple[str, ...]) -> tuple[int, ...]:
 
 def main() -> None:  # noqa: D103
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    add_model_arguments(ap)
     ap.add_argument("--tag", default="narx")
-    ap.add_argument("--base", default="gp_narx")
-    ap.add_argument("--base-config", default=None,
-                    help="the base's config as JSON (default: BASE_CONFIGS[base])")
-    ap.add_argument("--control-to-emission", action="store_true",
-                    help="latent_rgp: the control enters the observation layer too")
-    ap.add_argument("--normalisation", choices=("per_class", "global"),
-                    default="per_class")
-    ap.add_argument("--steps", type=int, default=1500)
-    ap.add_argument("--lr", type=float, default=None,
-                    help="two stages, half the steps at LR and half at LR/4 "
-                    "(benchmarks/cmu_walk_latent.py); default: the staged GP-NARX "
-                    "schedule 0.05 / 0.02 (noise frozen) / 0.01")
-    ap.add_argument("--switch", type=int, default=60)
-    ap.add_argument("--blend", type=int, default=15)
-    ap.add_argument("--horizon", type=int, default=200)
     ap.add_argument("--paths", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -148,35 +205,11 @@ def main() -> None:  # noqa: D103
     rgp_zoo.enable_x64()
     from rgp_zoo.runtime import tune_allocator
     tune_allocator()  # program entry: keep freed buffers (docs/performance.md)
-    if args.base not in BASE_CONFIGS and args.base_config is None:
-        raise SystemExit(f"--base {args.base} needs --base-config")
-    base_config = (json.loads(args.base_config) if args.base_config is not None
-                   else dict(BASE_CONFIGS[args.base]))
-    if args.control_to_emission:
-        if args.base != "latent_rgp":
-            raise SystemExit("--control-to-emission is an option of --base latent_rgp")
-        base_config["control_to_emission"] = True
+    base_config = base_config_from_args(args)
 
     ds = load_dataset("cmu_walk_run", data_dir=args.data)
-    norms_train = fit_normalisers(ds.train, args.normalisation, normalise_u=False)
-    train = normalise_batch(ds.train, norms_train)
-    by_class = {s.label: n for s, n in zip(ds.train, norms_train, strict=True)}
-    cfg = Config(base=args.base, base_config=base_config, classes=("walk", "run"))
-    s = args.steps
-    if args.lr is None:
-        stages = (
-            Stage(steps=s // 5, learning_rate=0.05),
-            Stage(steps=s // 5, learning_rate=0.02, freeze=("noise",)),
-            Stage(steps=s - 2 * (s // 5), learning_rate=0.01),
-        )
-    else:
-        stages = (Stage(steps=s // 2, learning_rate=args.lr),
-                  Stage(steps=s - s // 2, learning_rate=args.lr / 4))
-    tc = TrainConfig(stages=stages)
     load0 = os.getloadavg()[0]  # the machine is shared: context for fit_seconds
-    t0 = time.perf_counter()
-    fitted = fit_model(get_architecture("mixed"), train, cfg, tc, seed=args.seed)
-    fit_s = time.perf_counter() - t0
+    fitted, by_class, fit_s = fit_mixed(ds, args, base_config, args.seed)
     load1 = os.getloadavg()[0]
 
     walk_test = [x for x in ds.test if x.label == "walk"]
@@ -244,7 +277,7 @@ def main() -> None:  # noqa: D103
     skel = ds.skeleton
     real = np.concatenate([seed_raw.y[: args.switch], *[r.y for r in run_all]])[:T]
     assets = ROOT / "docs" / "assets"
-    phases = _phases(T, args.switch, args.blend)
+    phases = frame_phases(T, args.switch, args.blend)
     real_phases = ["seed" if t < 20 else ("walk" if t < args.switch else "run")
                    for t in range(T)]
     # frames: seed, walk, every few frames across the blend, then the run
