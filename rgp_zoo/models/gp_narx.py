@@ -7,7 +7,8 @@ Generative process (per output dimension p = 1 … P, shared inputs):
     x_t = [\\bar y_{t-1}, \\bar u_t] \\in \\mathbb R^{L_y D_y + L_u D_u},\\qquad
     f_p \\sim \\mathcal{GP}(0, k_p),\\qquad
     y_{t,p} = f_p(x_t) + \\varepsilon_{t,p},\\quad
-    \\varepsilon_{t,p} \\sim \\mathcal N(0, \\sigma_p^2),
+    \\varepsilon_{t,p} \\sim \\mathcal N(0, \\sigma_p^2)
+    \\;\\text{or}\\; \\sigma_p\\, t_{\\nu_p},
 
 with ``f`` a multi-output sparse GP from :mod:`rgp_zoo.gp.layer` (M inducing
 points, shared Z, one GP per output, optionally a shared ARD kernel). Training
@@ -15,9 +16,17 @@ pairs are the lagged windows of :mod:`rgp_zoo.data.windows`; minibatches of B
 windows are scaled by ``N / B`` so the ELBO is an unbiased estimate of the
 full-data bound (Hensman et al. 2013).
 
+**Likelihood.** Gaussian by default (its expected log-likelihood in closed form);
+``likelihood = "student_t"`` gives each output a Student-t noise of scale
+``σ_p`` and learned degrees of freedom ``ν_p > 2``, its expectation under q(f)
+by Gauss-Hermite quadrature (:mod:`rgp_zoo.gp.likelihoods`), and the free
+simulations draw that heavier-tailed noise at every step: a model-side change
+aimed at the under-covered intervals of long mocap forecasts (issue 24).
+
 Sites: ``f/Z``, ``f/kernel/variance``, ``f/kernel/lengthscale``, ``f/u`` (latent),
 ``f/q_loc`` + family scale (guide), ``noise`` (σ², ``(P,)``), ``y`` (observed,
-``(B, P)``; estimator ``sampled_u``) or the factor ``ell`` (``analytic``).
+``(B, P)``; estimator ``sampled_u``) or the factor ``ell`` (``analytic``; always
+for the Student-t likelihood), ``df`` (ν − 2, ``(P,)``; Student-t only).
 
 Cost per step ``O(M·B·D_in + M² B + M³ + P·M·B)`` with shared kernel and Z, plus
 ``O(P·M³)`` for the analytic estimator's variance terms (summed over the batch
@@ -47,8 +56,14 @@ from rgp_zoo.gp.layer import (
     sparse_gp_guide,
     sparse_gp_model,
 )
-from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
+from rgp_zoo.gp.likelihoods import (
+    gaussian_expected_log_lik,
+    noise_variance,
+    student_t_df,
+    student_t_expected_log_lik,
+)
 from rgp_zoo.models.base import (
+    IDENTITY_WHEN_SET,
     ConfigError,
     FittedModel,
     IncompatibleDataError,
@@ -56,7 +71,9 @@ from rgp_zoo.models.base import (
 )
 from rgp_zoo.models.rollout import check_seed_window, control_windows, narx_rollout
 
-__all__ = ["Config", "GPNARX"]
+__all__ = ["LIKELIHOODS", "Config", "GPNARX"]
+
+LIKELIHOODS = ("gaussian", "student_t")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,8 +88,11 @@ class Config:
             (deterministic given the minibatch; at equal steps it reaches a far
             better ELBO than ``"sampled_u"`` for the same step time, see
             ``docs/performance.md``).
-        init_noise: initial noise variance σ² per output (> 0, model units).
+        init_noise: initial noise variance σ² per output (> 0, model units);
+            with the Student-t likelihood σ² is the squared scale.
         min_noise: lower bound added to σ² (numerical floor, ≥ 0).
+        likelihood: ``"gaussian"`` or ``"student_t"`` (learned ν per output).
+        init_df: initial degrees of freedom ν (> 2; Student-t only).
     """
 
     lag_y: int = 20
@@ -82,8 +102,16 @@ class Config:
     )
     init_noise: float = 0.01
     min_noise: float = 1e-6
+    likelihood: str = field(default="gaussian", metadata={IDENTITY_WHEN_SET: True})
+    init_df: float = field(default=5.0, metadata={IDENTITY_WHEN_SET: True})
 
     def __post_init__(self) -> None:
+        if self.likelihood not in LIKELIHOODS:
+            raise ConfigError(f"GP-NARX likelihood must be one of {LIKELIHOODS}, "
+                              f"got {self.likelihood!r}")
+        if not (np.isfinite(self.init_df) and self.init_df > 2):
+            raise ConfigError(f"init_df must be > 2 (finite noise variance), got "
+                              f"{self.init_df}")
         if int(self.lag_y) < 1:
             raise ConfigError(f"GP-NARX needs lag_y >= 1, got {self.lag_y}")
         if int(self.lag_u) < 0:
@@ -153,6 +181,9 @@ class GPNARX(SVIArchitecture):
         """NumPyro model over a minibatch of windows (see module docstring)."""
         X, Y = batch["X"], batch["Y"]
         B, P = Y.shape
+        if config.likelihood == "student_t":
+            self._student_t_model(X, Y, config=config, n_total=n_total)
+            return
         with numpyro.handlers.scope(prefix="f"):
             # Σ_t var_t per output is all the Gaussian likelihood needs (the
             # analytic estimator then costs O(M²B + P·M³), not O(P·M²·B))
@@ -171,6 +202,20 @@ class GPNARX(SVIArchitecture):
                 ):
                     numpyro.sample("y", Normal(f_mean.T, jnp.sqrt(noise)), obs=Y)
                 numpyro.factor("f_var_correction", -0.5 * jnp.sum(f_var_sum / noise))
+
+    @staticmethod
+    def _student_t_model(X: Any, Y: Any, *, config: Config, n_total: int) -> None:
+        """Σ_{t,p} E_q(f) log St(y | f, σ_p, ν_p) by quadrature over per-point
+        moments (of q(f), or of p(f | u) at the sampled u)."""
+        B, P = Y.shape
+        with numpyro.handlers.scope(prefix="f"):
+            f_mean, f_var = sparse_gp_model(X, d_out=P, config=config.gp)
+        scale2 = noise_variance("noise", P, config.init_noise, config.min_noise)
+        df = student_t_df("df", P, config.init_df)
+        ell = student_t_expected_log_lik(Y.T, f_mean, f_var, jnp.sqrt(scale2)[:, None],
+                                         df[:, None])
+        with numpyro.handlers.scale(scale=n_total / B):
+            numpyro.factor("ell", jnp.sum(ell))
 
     def guide(self, batch: dict[str, Any], *, config: Config, n_total: int) -> None:
         """q(u) (and q of the hyperparameters when variational)."""
@@ -206,11 +251,13 @@ class GPNARX(SVIArchitecture):
         P = sequence.D_y
         post = layer_posterior(fitted.params, "f", P, config.gp)
         noise = jnp.asarray(fitted.params["noise"]) + config.min_noise
+        df = (jnp.asarray(fitted.params["df"]) + 2.0
+              if config.likelihood == "student_t" else None)
         key = jax.random.PRNGKey(seed)
         k_alpha, k_roll = jax.random.split(key)
         alpha = post.sample_alpha(k_alpha, num_paths)
         seed_y = jnp.asarray(sequence.y[seed_length - config.lag_y : seed_length])
-        sim = _simulate(post, alpha, noise, seed_y, jnp.asarray(u_win), k_roll)
+        sim = _simulate(post, alpha, noise, df, seed_y, jnp.asarray(u_win), k_roll)
         seed_part = np.broadcast_to(sequence.y[:seed_length], (num_paths, seed_length, P))
         samples = np.concatenate([seed_part, np.asarray(sim)], axis=1)
         return Prediction(samples=samples, seed_length=seed_length,
@@ -218,10 +265,18 @@ class GPNARX(SVIArchitecture):
 
 
 @jax.jit
-def _simulate(post, alpha, noise, seed_y, u_win, key):  # noqa: ANN001, ANN202
+def _simulate(post, alpha, noise, df, seed_y, u_win, key):  # noqa: ANN001, ANN202
+    """Paths ``(S, H, P)``; ``df`` None: Gaussian noise of variance ``noise``,
+    else Student-t noise of scale ``√noise`` and ``df`` degrees of freedom."""
+
     def step(x, k, t):  # noqa: ANN001, ANN202
         mean, var = post.f_given_u(x, alpha)
-        eps = jax.random.normal(k, mean.shape, dtype=mean.dtype)
-        return mean + jnp.sqrt(var + noise) * eps
+        if df is None:
+            eps = jax.random.normal(k, mean.shape, dtype=mean.dtype)
+            return mean + jnp.sqrt(var + noise) * eps
+        k_f, k_e = jax.random.split(k)
+        eps_f = jax.random.normal(k_f, mean.shape, dtype=mean.dtype)
+        eps_y = jax.random.t(k_e, df, mean.shape, dtype=mean.dtype)
+        return mean + jnp.sqrt(var) * eps_f + jnp.sqrt(noise) * eps_y
 
     return narx_rollout(step, seed_y, u_win, key, alpha.shape[0])

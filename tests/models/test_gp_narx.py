@@ -140,3 +140,62 @@ def test_seed_window_longer_than_sequence(narx_sine):
         fitted.predict(test[0], seed_length=500)
     with pytest.raises(WindowError, match="shorter than the model's history"):
         fitted.predict(test[0], seed_length=5)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"likelihood": "laplace"}, "likelihood must be one of"),
+        ({"likelihood": "student_t", "init_df": 2.0}, "init_df must be > 2"),
+    ],
+)
+def test_bad_likelihood_config(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        Config(**kwargs)
+
+
+def test_gaussian_default_keeps_the_result_hashes():
+    from rgp_zoo.models.base import config_identity
+
+    assert "likelihood" not in config_identity(Config())
+    assert "init_df" not in config_identity(Config())
+    ident = config_identity(Config(likelihood="student_t"))
+    assert ident["likelihood"] == "student_t"
+
+
+@pytest.fixture(scope="module")
+def student_t_sine():
+    from conftest import SINE_TRAIN
+
+    arch = get_architecture("gp_narx")
+    train, test = toy.sine(0)
+    cfg = Config(lag_y=20, likelihood="student_t",
+                 gp=SparseGPConfig(num_inducing=20, estimator="analytic"))
+    return fit_model(arch, train, cfg, SINE_TRAIN, seed=0), test
+
+
+def test_student_t_continues_the_thesis_sine(student_t_sine):
+    fitted, test = student_t_sine
+    assert set(fitted.params) >= {"noise", "df"}
+    assert np.all(np.asarray(fitted.params["df"]) > 0)  # ν − 2
+    seq = test[0]
+    pred = fitted.predict(seq, seed_length=20, num_paths=100, seed=1)
+    mse = np.mean((pred.mean[20:] - seq.y[20:]) ** 2)
+    assert mse <= 0.01, mse
+
+
+def test_student_t_rollout_draws_student_t_noise(student_t_sine):
+    """One step ahead, the paths spread as f's variance plus σ² ν / (ν − 2), with
+    the heavy tails of ν = 5 (excess kurtosis 6; a Gaussian's is 0)."""
+    from dataclasses import replace
+
+    from scipy import stats
+
+    fitted, test = student_t_sine
+    params = dict(fitted.params, noise=np.full(1, 0.01), df=np.full(1, 3.0))
+    noisy = replace(fitted, params=params)
+    pred = noisy.predict(test[0], seed_length=20, horizon=1, num_paths=20000, seed=3)
+    step = pred.samples[:, 20, 0]
+    expected_var = 0.01 * 5.0 / 3.0  # f's own variance is ~1e-6 after the fit
+    assert np.var(step) == pytest.approx(expected_var, rel=0.1)
+    assert stats.kurtosis(step) > 2.0
