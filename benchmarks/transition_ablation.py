@@ -32,6 +32,11 @@ Usage (the committed runs)::
 
     python benchmarks/transition_ablation.py --tag narx --gifs
     python benchmarks/transition_ablation.py --tag narx_global --normalisation global
+    python benchmarks/transition_ablation.py --tag latent --base latent_rgp \
+        --normalisation global --steps 600 --lr 0.01
+    python benchmarks/transition_ablation.py --tag latent_obsctl --base latent_rgp \
+        --control-to-emission --normalisation global --steps 600 --lr 0.01
+    python benchmarks/transition_ablation.py table narx narx_global latent latent_obsctl
 """
 
 from __future__ import annotations
@@ -82,7 +87,8 @@ def _write_json(path: Path, obj: Any) -> None:
 def _write_traces(path: Path, traces: dict[str, np.ndarray]) -> None:
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **{k: v.astype(np.float32) for k, v in traces.items()})
+            np.savez_compressed(
+                fh, **{k: v.astype(np.float32) for k, v in traces.items()})
 
     atomic_write_with(path, write)
 
@@ -239,7 +245,48 @@ def plot(path: Path, summary: dict, refs: dict, traces: dict, args: argparse.Nam
     plt.close(fig)
 
 
+TABLE_COLUMNS = (
+    ("stride_hz", "stride (Hz)", 3),
+    ("stride_hz_walk_to_run", "stride, walk→run", 2),
+    ("hip_swing_deg", "hip swing (°)", 1),
+    ("hip_swing_deg_walk_to_run", "hip swing, walk→run", 2),
+    ("joint_speed_deg_per_frame", "joint speed (°/frame)", 2),
+    ("foot_skate_cm_s", "foot skate (cm/s)", 1),
+)
+
+
+def markdown_table(tags: list[str], results: Path) -> str:
+    """One Markdown table of the committed summaries of ``tags``: a row per base
+    and ablation, each cell the mean ± sd over seeds of the per-seed medians."""
+    head = ["model", "switched", *[c[1] for c in TABLE_COLUMNS], "class alone?"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    refs = None
+    for tag in tags:
+        d = json.loads((results / f"transition_ablation_{tag}.json").read_text())
+        refs = refs or d["references"]
+        st = d["settings"]
+        ctl = ", control into g" if st["base_config"].get("control_to_emission") else ""
+        model = f"`{tag}`: {st['base']}, {st['normalisation']}{ctl}"
+        verdict = d["summary"]["class_alone_changes_the_gait"]
+        for a in ABLATIONS:
+            row = d["summary"][a]
+            cells = [f"{row[k]['mean']:.{n}f} ± {row[k]['sd']:.{n}f}"
+                     for k, _, n in TABLE_COLUMNS]
+            said = ("yes" if verdict["verdict"] else "no") if a == "class" else ""
+            lines.append(f"| {model if a == 'neither' else ''} | {a} | "
+                         + " | ".join(cells) + f" | {said} |")
+    for label in ("walk", "run"):
+        cells = [f"{refs[label][k]:.{n}f}" if "walk_to_run" not in k
+                 else ("0" if label == "walk" else "1") for k, _, n in TABLE_COLUMNS]
+        lines.append(f"| recorded {label}s (training) | | " + " | ".join(cells)
+                     + " | |")
+    return "\n".join(lines)
+
+
 def main() -> None:  # noqa: D103
+    if sys.argv[1:2] == ["table"]:
+        print(markdown_table(sys.argv[2:], ROOT / "benchmarks" / "results"))
+        return
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_model_arguments(ap)
     ap.add_argument("--tag", default="narx")
