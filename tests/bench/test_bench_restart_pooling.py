@@ -101,19 +101,25 @@ COMMITTED = sorted(p.parent for p in (REPO / "benchmarks/results").glob("*/resul
 
 
 @pytest.mark.parametrize("folder", COMMITTED, ids=[f.name for f in COMMITTED])
-def test_a_suite_without_the_key_keeps_its_committed_hash(folder: Path) -> None:
+def test_committed_suites_keep_their_hash_with_or_without_the_key(folder: Path) -> None:
+    """A suite at the default ("best") hashes as before the key existed and stores
+    no attribute; one that sets it (calibration_models_ensemble) stores it."""
     from rgp_zoo.bench.store import read_results
 
     attrs = read_results(folder).attrs
     suite = load_suite(str(attrs["suite"]))
-    assert suite.restart_pooling == "best"
-    assert "restart_pooling" not in suite.evaluation()
-    assert "restart_pooling" not in attrs
     assert suite.hash == attrs["suite_hash"]
-    assert dataclasses.replace(suite, restart_pooling="best").hash == suite.hash
+    best = dataclasses.replace(suite, restart_pooling="best")
     ensemble = dataclasses.replace(suite, restart_pooling="ensemble")
-    assert ensemble.hash != suite.hash
+    assert ensemble.hash != best.hash
     assert ensemble.evaluation()["restart_pooling"] == "ensemble"
+    assert "restart_pooling" not in best.evaluation()
+    if suite.restart_pooling == "best":
+        assert best.hash == suite.hash
+        assert "restart_pooling" not in attrs
+    else:
+        assert ensemble.hash == suite.hash
+        assert attrs["restart_pooling"] == suite.restart_pooling
 
 
 def test_the_key_parses_and_enters_the_hash_only_when_not_best() -> None:

@@ -165,13 +165,13 @@ def test_gaussian_default_keeps_the_result_hashes():
 
 @pytest.fixture(scope="module")
 def student_t_sine():
-    from conftest import SINE_TRAIN
-
     arch = get_architecture("gp_narx")
     train, test = toy.sine(0)
     cfg = Config(lag_y=20, likelihood="student_t",
                  gp=SparseGPConfig(num_inducing=20, estimator="analytic"))
-    return fit_model(arch, train, cfg, SINE_TRAIN, seed=0), test
+    # the Gaussian sine fixture's schedule (tests/conftest.py SINE_TRAIN)
+    train_config = TrainConfig(stages=(Stage(steps=600, learning_rate=0.03),))
+    return fit_model(arch, train, cfg, train_config, seed=0), test
 
 
 def test_student_t_continues_the_thesis_sine(student_t_sine):
