@@ -12,6 +12,11 @@ writes
 * ``docs/assets/transition_<tag>.gif`` — the synthesised motion;
 * ``benchmarks/results/transition_<tag>.json`` — the controllability measure.
 
+One run switches the class *and* feeds the recorded running root motion (test
+sequences included), so it cannot say which input moved the gait; the measured
+answer is benchmarks/transition_ablation.py (each input switched alone, 3 seeds,
+training data only), which reuses this script's training and options.
+
 The base is GP-NARX (``--base gp_narx``) or the latent RGP (``--base latent_rgp``);
 ``--control-to-emission`` feeds the control (root delta + class) to the latent
 model's observation layer g as well as to its latent layer, the fix the thesis
