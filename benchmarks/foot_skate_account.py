@@ -44,7 +44,7 @@ import rgp_zoo
 from rgp_zoo.bench.forecasting import fit_preset, simulate_honest
 from rgp_zoo.bench.presets import load_preset
 from rgp_zoo.bench.provenance import check_clean_output, git_commit
-from rgp_zoo.data.mocap.plausibility import GROUND_PERCENTILE, foot_skate
+from rgp_zoo.data.mocap.plausibility import angle_channels, path_foot_skates
 from rgp_zoo.data.registry import load_dataset
 from rgp_zoo.io import atomic_write_bytes
 from rgp_zoo.models import get_architecture
@@ -69,15 +69,6 @@ def smooth(v: np.ndarray, width: int) -> np.ndarray:
     return num / den[:, None]
 
 
-def skate(values: np.ndarray, skeleton: object, rate: float) -> float:
-    """Foot skate (cm/s) of one motion ``(T, D)``; NaN if not finite."""
-    if not np.all(np.isfinite(values)):
-        return float("nan")
-    with np.errstate(all="ignore"):
-        return foot_skate(skeleton.forward_kinematics(values), skeleton, rate,
-                          ground_percentile=GROUND_PERCENTILE)
-
-
 def account(paths: np.ndarray, truth: np.ndarray, names: tuple[str, ...],
             skeleton: object, rate: float, width: int, seed: int) -> dict[str, float]:
     """The five skates of one sequence's frames after the seed (see module doc).
@@ -94,25 +85,23 @@ def account(paths: np.ndarray, truth: np.ndarray, names: tuple[str, ...],
     noise_sd = np.std(paths - smoothed, axis=(0, 1))
     white = rng.standard_normal(paths.shape)
 
-    def noisy(f: float) -> list[float]:
-        return [skate(p, skeleton, rate) for p in truth[None] + f * noise_sd * white]
+    def noisy(f: float) -> np.ndarray:
+        return path_foot_skates(truth[None] + f * noise_sd * white, skeleton, rate)
 
     per = {
-        "paths": [skate(p, skeleton, rate) for p in paths],
-        "paths_first_15": [skate(p[:15], skeleton, rate) for p in paths],
-        "paths_smoothed": [skate(p, skeleton, rate) for p in smoothed],
-        "paths_smoothed_x2": [skate(p, skeleton, rate)
-                              for p in smooth(paths, 2 * width - 1)],
-        "paths_recorded_root": [skate(p, skeleton, rate) for p in rooted],
+        "paths": path_foot_skates(paths, skeleton, rate),
+        "paths_first_15": path_foot_skates(paths[:, :15], skeleton, rate),
+        "paths_smoothed": path_foot_skates(smoothed, skeleton, rate),
+        "paths_smoothed_x2": path_foot_skates(smooth(paths, 2 * width - 1),
+                                              skeleton, rate),
+        "paths_recorded_root": path_foot_skates(rooted, skeleton, rate),
         "recorded_plus_path_noise": noisy(1.0),
         "recorded_plus_half_noise": noisy(0.5),
         "recorded_plus_quarter_noise": noisy(0.25),
-        "recorded": [skate(truth, skeleton, rate)],
+        "recorded": path_foot_skates(truth[None], skeleton, rate),
     }
     out = {k: float(np.nanmedian(v)) for k, v in per.items()}
-    angles = [i for i, n in enumerate(names)
-              if n.rsplit(".", 1)[-1] in ("rx", "ry", "rz")]
-    out["path_noise_sd_deg_median"] = float(np.median(noise_sd[angles]))
+    out["path_noise_sd_deg_median"] = float(np.median(noise_sd[angle_channels(names)]))
     return out
 
 

@@ -340,18 +340,9 @@ def _skate(
     v: np.ndarray, skeleton: Any, frame_rate: float | None, q: float
 ) -> np.ndarray:
     """Foot skate per motion of ``v (K, H, D)``: ``(K,)`` (NaN without a rate)."""
-    from rgp_zoo.data.mocap.plausibility import foot_skate
+    from rgp_zoo.data.mocap.plausibility import path_foot_skates
 
-    K, H, D = v.shape
-    res = np.full(K, float("nan"))
-    if not frame_rate or K == 0:
-        return res
-    with np.errstate(all="ignore"):
-        pos = skeleton.forward_kinematics(v.reshape(-1, D))
-    pos = pos.reshape(K, H, *pos.shape[1:])
-    for k in range(K):
-        res[k] = foot_skate(pos[k], skeleton, float(frame_rate), ground_percentile=q)
-    return res
+    return path_foot_skates(v, skeleton, frame_rate, ground_percentile=q)
 
 
 def _foot_skates(

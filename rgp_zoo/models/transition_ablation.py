@@ -31,12 +31,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rgp_zoo.data.mocap.plausibility import (
-    GROUND_PERCENTILE,
     HIP_FLEXION,
     angle_channels,
     angular_speed,
-    foot_skate,
     hip_swing,
+    path_foot_skates,
 )
 from rgp_zoo.models.mixed import stride_frequency
 
@@ -179,16 +178,10 @@ def motion_statistics(
     if missing:
         raise ValueError(f"no hip-flexion channel(s) {missing} among the names")
     hips = tuple(names.index(h) for h in HIP_FLEXION)
-    skate = []
-    for path in v:
-        with np.errstate(all="ignore"):
-            skate.append(foot_skate(skeleton.forward_kinematics(path), skeleton,
-                                    frame_rate, ground_percentile=GROUND_PERCENTILE)
-                         if np.all(np.isfinite(path)) else np.nan)
     return {
         "stride_hz": np.array([stride_frequency(p, frame_rate, hips) for p in v]),
         "hip_swing_deg": np.asarray(hip_swing(v, names)),
         "joint_speed_deg_per_frame": np.asarray(
             angular_speed(v, angle_channels(names))),
-        "foot_skate_cm_s": np.array(skate),
+        "foot_skate_cm_s": path_foot_skates(v, skeleton, frame_rate),
     }

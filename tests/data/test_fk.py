@@ -137,3 +137,21 @@ def test_plausibility_input_checks(skel35):
         foot_skate(np.zeros((4, 30, 3)), skel35, 30.0)
     with pytest.raises(ValueError, match="frame_rate"):
         foot_contact(np.zeros((4, 31, 3)), skel35, 0.0)
+
+
+def test_path_foot_skates_is_foot_skate_per_motion(data_dir):
+    from rgp_zoo.data.mocap.plausibility import GROUND_PERCENTILE, path_foot_skates
+
+    skel, m, _ = _fk(data_dir, 35, 1, every=4)
+    a, b = m.values[:40], m.values[40:80]
+    stack = np.stack([a, b, np.where(np.arange(40)[:, None] == 3, np.nan, a)])
+    got = path_foot_skates(stack, skel, m.frame_rate)
+    for k, v in enumerate((a, b)):  # one batched FK gives the same numbers
+        assert got[k] == foot_skate(skel.forward_kinematics(v), skel, m.frame_rate,
+                                    ground_percentile=GROUND_PERCENTILE)
+    assert np.isnan(got[2])  # a non-finite frame: no skate for that motion
+    lowest = path_foot_skates(a[None], skel, m.frame_rate, ground_percentile=None)
+    assert lowest[0] == foot_skate(skel.forward_kinematics(a), skel, m.frame_rate)
+    assert np.isnan(path_foot_skates(stack, skel, None)).all()
+    with pytest.raises(ValueError, match=r"\(S, T, D\)"):
+        path_foot_skates(a, skel, m.frame_rate)

@@ -55,6 +55,7 @@ __all__ = [
     "foot_points",
     "foot_skate",
     "ground_height",
+    "path_foot_skates",
     "hip_swing",
 ]
 
@@ -208,6 +209,43 @@ def foot_skate(
         ground_percentile,
     )
     return float(speed[contact].mean()) if contact.any() else float("nan")
+
+
+def path_foot_skates(
+    values: np.ndarray,
+    skeleton: Skeleton,
+    frame_rate: float | None,
+    *,
+    ground_percentile: float | None = GROUND_PERCENTILE,
+) -> np.ndarray:
+    """Foot skate (cm/s) of each of ``S`` motions given as channel values.
+
+    Args:
+        values: ``(S, T, D)`` channel values in original units (ASF lengths,
+            degrees), e.g. sample paths or ``y[None]`` for one recording.
+        skeleton: the skeleton the channels belong to (forward kinematics).
+        frame_rate: Hz; ``None`` or 0: every skate is NaN (speeds need it).
+        ground_percentile: the ground rule of :func:`foot_contact` (default: the
+            harness's :data:`GROUND_PERCENTILE`; ``None``: the lowest foot point).
+
+    Returns:
+        ``(S,)``: :func:`foot_skate` of each motion; NaN for a motion with a
+        non-finite value or no contact step, and for all without a frame rate.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 3:
+        raise ValueError(f"values must be (S, T, D), got shape {v.shape}")
+    S, T, D = v.shape
+    out = np.full(S, np.nan)
+    ok = np.isfinite(v).all(axis=(1, 2))
+    if not frame_rate or not ok.any():
+        return out
+    with np.errstate(all="ignore"):
+        pos = skeleton.forward_kinematics(v[ok].reshape(-1, D))
+    pos = pos.reshape(int(ok.sum()), T, *pos.shape[1:])
+    out[ok] = [foot_skate(p, skeleton, float(frame_rate),
+                          ground_percentile=ground_percentile) for p in pos]
+    return out
 
 
 def bone_length_error(positions: np.ndarray, skeleton: Skeleton) -> float:
