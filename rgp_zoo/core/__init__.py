@@ -2,7 +2,9 @@
 
 :class:`~rgp_zoo.core.prediction.Prediction` (what every architecture's forecast
 is), :class:`~rgp_zoo.core.config.TrainConfig` and its parts (how to train, kept
-apart from what), and :class:`~rgp_zoo.core.errors.ConfigError`. The layers
+apart from what), :class:`~rgp_zoo.core.errors.ConfigError`, and the forecast
+mode that runs a NumPyro function with a fit's values bound to its sites
+(:mod:`rgp_zoo.core.forecast_mode`). The layers
 above are described in ``docs/architecture.md``.
 """
 

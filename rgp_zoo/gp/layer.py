@@ -48,10 +48,12 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+from numpyro import handlers
 from numpyro.distributions import constraints
 
 from rgp_zoo._fast import warn_batched_cholesky_hazard
 from rgp_zoo.core.errors import ConfigError
+from rgp_zoo.core.forecast_mode import MissingParameterError, with_fitted_params
 from rgp_zoo.gp.conditional import (
     conditional,
     inducing_weights,
@@ -77,6 +79,7 @@ __all__ = [
     "layer_posterior",
     "sparse_gp_guide",
     "sparse_gp_model",
+    "sparse_gp_posterior",
 ]
 
 Estimator = Literal["analytic", "sampled_u"]
@@ -233,17 +236,33 @@ def _kernel_hyperparameters_guide(
     ``input_mask (batch + (d_in,))`` is False are held at the prior (KL 0)."""
     if config.hyperparameters == "point":
         return
-    for name, shape, init, mask in (
-        ("kernel/variance", batch, config.init_variance, None),
-        ("kernel/lengthscale", batch + (d_in,), _lengthscale0(config), input_mask),
+    masks = (None, input_mask)
+    for (name, shape, init), mask in zip(
+        _hyperparameter_sites(d_in, batch, config), masks, strict=True
     ):
-        loc = numpyro.param(f"{name}_loc", jnp.full(shape, np.log(init)))
-        scale = numpyro.param(
-            f"{name}_scale", jnp.full(shape, 0.05), constraint=constraints.positive
-        )
+        loc, scale = _lognormal_q_params(name, shape, init)
         if mask is not None:  # the prior LogNormal(log init, 1)
             loc, scale = jnp.where(mask, loc, np.log(init)), jnp.where(mask, scale, 1.0)
         numpyro.sample(name, dist.LogNormal(loc, scale).to_event(len(shape)))
+
+
+def _hyperparameter_sites(
+    d_in: int, batch: tuple[int, ...], config: SparseGPConfig
+) -> tuple[tuple[str, tuple[int, ...], float], ...]:
+    """``(name, shape, initial value)`` of the variance and the lengthscales."""
+    return (("kernel/variance", batch, config.init_variance),
+            ("kernel/lengthscale", batch + (d_in,), _lengthscale0(config)))
+
+
+def _lognormal_q_params(
+    name: str, shape: tuple[int, ...], init: float
+) -> tuple[jax.Array, jax.Array]:
+    """Declare the LogNormal q's ``{name}_loc`` (log scale) and ``{name}_scale``."""
+    loc = numpyro.param(f"{name}_loc", jnp.full(shape, np.log(init)))
+    scale = numpyro.param(
+        f"{name}_scale", jnp.full(shape, 0.05), constraint=constraints.positive
+    )
+    return loc, scale
 
 
 def _inducing_inputs(d_in: int, batch: tuple[int, ...], config: SparseGPConfig) -> jax.Array:
@@ -518,36 +537,31 @@ def layer_params(params: Mapping[str, Any], prefix: str) -> dict[str, jax.Array]
             if k.startswith(start)}
 
 
-def layer_posterior(
-    params: Mapping[str, Any], prefix: str, d_out: int, config: SparseGPConfig
+def sparse_gp_posterior(
+    *, d_in: int, d_out: int, config: SparseGPConfig
 ) -> GPLayerPosterior:
-    """Build the prediction-time cache of a fitted layer from constrained params.
+    """Forecast side of the layer: declare a fitted layer's sites, return its cache.
+
+    The sites are those of :func:`sparse_gp_model` and :func:`sparse_gp_guide`,
+    declared by the same helpers; run it with the fit's values bound to them
+    (:func:`rgp_zoo.core.forecast_mode.with_fitted_params`), under the layer's
+    ``scope``. The kernel is taken at the point hyperparameters, or at the
+    LogNormal q's medians ``exp(loc)`` when they are variational.
 
     Args:
-        params: constrained parameter values by full site name.
-        prefix: the layer's scope prefix (e.g. ``"f"``; see :func:`layer_params`).
+        d_in: D, the layer's input dimension.
         d_out: P.
         config: the layer's configuration.
-
-    Raises:
-        KeyError: a site of the layer is missing from ``params`` (names it).
     """
-    own = layer_params(params, prefix)
-
-    def param(name: str) -> jax.Array:
-        try:
-            return own[name]
-        except KeyError:
-            where = f"{prefix}/{name}" if prefix else name
-            raise KeyError(f"layer {prefix!r} has no parameter {where!r}") from None
-
+    batch = _kernel_batch(d_out, config)
     if config.hyperparameters == "point":
-        variance = param("kernel/variance")
-        lengthscale = param("kernel/lengthscale")
+        variance, lengthscale = _kernel_hyperparameters_model(d_in, batch, config)
     else:  # LogNormal median
-        variance = jnp.exp(param("kernel/variance_loc"))
-        lengthscale = jnp.exp(param("kernel/lengthscale_loc"))
-    Z = param("Z")
+        variance, lengthscale = (
+            jnp.exp(_lognormal_q_params(*site)[0])
+            for site in _hyperparameter_sites(d_in, batch, config)
+        )
+    Z = _inducing_inputs(d_in, () if config.share_inducing else (d_out,), config)
     # jitted: eagerly, every operation would be compiled on its own (the 29
     # joints of the skeleton GP-NARX: 7.9 s, now 3.9 s); on concrete values the
     # jitter is escalated eagerly where the one-jitter factor failed
@@ -557,12 +571,39 @@ def layer_posterior(
     if not traced and not bool(jnp.all(jnp.isfinite(Lz_inv))):
         Lz, Lz_inv = _posterior_factors(Z, variance, lengthscale, config=config,
                                         d_out=d_out)
-    loc = param("q_loc")
-    if config.q_family == "full":
-        q = InducingPosterior(loc, param("q_scale_tril"), None, factor_is_tril=True)
-    elif config.q_family == "mean_field":
-        q = InducingPosterior(loc, None, param("q_scale") ** 2)
-    else:
-        q = InducingPosterior(loc, param("q_cov_factor"), param("q_cov_diag"))
+    q = q_u(d_out, config)
     kernel = layer_kernel(variance, lengthscale, config, d_out)
     return GPLayerPosterior(Z, kernel, Lz, Lz_inv, q, config.whiten)
+
+
+def layer_posterior(
+    params: Mapping[str, Any], prefix: str, d_out: int, config: SparseGPConfig
+) -> GPLayerPosterior:
+    """The prediction-time cache of a fitted layer, from its constrained params.
+
+    :func:`sparse_gp_posterior` run under ``scope(prefix)`` with ``params`` bound
+    to its sites, for callers that hold a fit's params rather than run a
+    forecast-mode NumPyro function.
+
+    Args:
+        params: constrained parameter values by full site name.
+        prefix: the layer's scope prefix (e.g. ``"f"``; ``""`` for none).
+        d_out: P.
+        config: the layer's configuration.
+
+    Raises:
+        MissingParameterError: a site of the layer is missing from ``params``
+            (a ``KeyError`` naming it).
+    """
+    z_site = f"{prefix}/Z" if prefix else "Z"
+    if z_site not in params:
+        raise MissingParameterError(f"layer {prefix!r} has no parameter {z_site!r}")
+    d_in = int(np.shape(params[z_site])[-1])
+
+    def declare() -> GPLayerPosterior:
+        if not prefix:
+            return sparse_gp_posterior(d_in=d_in, d_out=d_out, config=config)
+        with handlers.scope(prefix=prefix):
+            return sparse_gp_posterior(d_in=d_in, d_out=d_out, config=config)
+
+    return with_fitted_params(declare, params)()

@@ -45,6 +45,7 @@ import numpy as np
 import numpyro
 from numpyro.distributions import Normal
 
+from rgp_zoo.core.forecast_mode import run_forecast
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_dataset
@@ -52,9 +53,9 @@ from rgp_zoo.gp.layer import (
     SparseGPConfig,
     default_lengthscale,
     init_inducing_inputs,
-    layer_posterior,
     sparse_gp_guide,
     sparse_gp_model,
+    sparse_gp_posterior,
 )
 from rgp_zoo.gp.likelihoods import (
     gaussian_expected_log_lik,
@@ -223,6 +224,39 @@ class GPNARX(SVIArchitecture):
         with numpyro.handlers.scope(prefix="f"):
             sparse_gp_guide(d_in=X.shape[-1], d_out=Y.shape[-1], config=config.gp)
 
+    def forecast(
+        self, seed_y: jax.Array, u_win: jax.Array, *, config: Config, num_paths: int,
+        key: jax.Array,
+    ) -> None:
+        """The model in forecast mode: free simulation as the site ``y_forecast``.
+
+        Declares the fitted sites as :meth:`model` and :meth:`guide` do (the layer
+        ``f``, ``noise``, ``df``); run it with the fit's values bound to them
+        (:func:`~rgp_zoo.core.forecast_mode.run_forecast`). Each path draws
+        ``u ~ q(u)`` once, then ``f | u`` and the noise per step.
+
+        Args:
+            seed_y: the last ``L_y`` true frames ``(L_y, P)``, oldest first.
+            u_win: control windows of the forecast steps ``(H, L_u·D_u)``.
+            config: the fit's configuration.
+            num_paths: S.
+            key: PRNG key of the draws.
+
+        Records:
+            ``y_forecast (S, H, P)``.
+        """
+        P = seed_y.shape[-1]
+        with numpyro.handlers.scope(prefix="f"):
+            post = sparse_gp_posterior(d_in=config.lag_y * P + u_win.shape[-1],
+                                       d_out=P, config=config.gp)
+        noise = noise_variance("noise", P, config.init_noise, config.min_noise)
+        df = (student_t_df("df", P, config.init_df)
+              if config.likelihood == "student_t" else None)
+        k_alpha, k_roll = jax.random.split(key)
+        alpha = post.sample_alpha(k_alpha, num_paths)
+        numpyro.deterministic(
+            "y_forecast", _simulate(post, alpha, noise, df, seed_y, u_win, k_roll))
+
     def predict(
         self,
         fitted: FittedModel,
@@ -233,7 +267,7 @@ class GPNARX(SVIArchitecture):
         num_paths: int = 100,
         seed: int = 0,
     ) -> Prediction:
-        """Free simulation; each path draws ``u ~ q(u)`` once, then ``f | u`` per step.
+        """Free simulation (:meth:`forecast`): u ~ q(u) once, then f | u per step.
 
         Approximation: given a path's ``u``, the values of ``f`` at different steps
         are drawn independently from ``p(f(x_t) | u)`` (their correlation given u is
@@ -249,15 +283,10 @@ class GPNARX(SVIArchitecture):
             )
         u_win = control_windows(sequence, config.lag_u, seed_length, h)
         P = sequence.D_y
-        post = layer_posterior(fitted.params, "f", P, config.gp)
-        noise = jnp.asarray(fitted.params["noise"]) + config.min_noise
-        df = (jnp.asarray(fitted.params["df"]) + 2.0
-              if config.likelihood == "student_t" else None)
-        key = jax.random.PRNGKey(seed)
-        k_alpha, k_roll = jax.random.split(key)
-        alpha = post.sample_alpha(k_alpha, num_paths)
         seed_y = jnp.asarray(sequence.y[seed_length - config.lag_y : seed_length])
-        sim = _simulate(post, alpha, noise, df, seed_y, jnp.asarray(u_win), k_roll)
+        sim = run_forecast(self.forecast, fitted.params, seed_y, jnp.asarray(u_win),
+                           config=config, num_paths=num_paths,
+                           key=jax.random.PRNGKey(seed))["y_forecast"]
         seed_part = np.broadcast_to(sequence.y[:seed_length], (num_paths, seed_length, P))
         samples = np.concatenate([seed_part, np.asarray(sim)], axis=1)
         return Prediction(samples=samples, seed_length=seed_length,

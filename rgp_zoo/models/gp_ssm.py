@@ -68,6 +68,7 @@ import numpyro
 from numpyro import handlers
 from numpyro.distributions import Normal
 
+from rgp_zoo.core.forecast_mode import run_forecast
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.subsequences import (
@@ -83,6 +84,7 @@ from rgp_zoo.gp.layer import (
     q_u,
     sparse_gp_guide,
     sparse_gp_model,
+    sparse_gp_posterior,
 )
 from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.models.base import (
@@ -94,7 +96,6 @@ from rgp_zoo.models.base import (
 from rgp_zoo.models.latent_layers import layer_init_params
 from rgp_zoo.models.recognition import (
     EncoderConfig,
-    apply_window_encoder,
     window_encoder,
 )
 from rgp_zoo.models.rollout import check_seed_window
@@ -387,6 +388,50 @@ class GPSSM(SVIArchitecture):
         with handlers.scope(prefix="f"):
             sparse_gp_guide(d_in=D + u.shape[-1], d_out=D, config=config.gp)
 
+    def forecast(
+        self, y_win: jax.Array, u_win: jax.Array, u_path: jax.Array, *,
+        config: Config, num_paths: int, key: jax.Array,
+    ) -> None:
+        """The model in forecast mode: encode, then simulate S trajectories.
+
+        Declares the fitted sites as :meth:`model` and :meth:`guide` do (the
+        encoder ``x0_encoder``, the layer ``f``, ``noise_x``, ``noise_y``); run it
+        with the fit's values bound to them
+        (:func:`~rgp_zoo.core.forecast_mode.run_forecast`).
+
+        Args:
+            y_win: the ``W`` frames the encoder reads ``(1, W, P)``.
+            u_win: their controls ``(1, W, D_u)`` (``D_u`` may be 0).
+            u_path: the controls of the ``W − 1 + H`` transitions ``(W − 1 + H, D_u)``.
+            config: the fit's configuration.
+            num_paths: S.
+            key: PRNG key of the draws.
+
+        Records:
+            ``x_forecast (S, W + H, D_x)`` (the states from the encoded one) and
+            ``y_forecast (S, H, P)`` (``C x_t + ε_y`` after the window).
+        """
+        W, D = config.window, config.latent_dim
+        dtype, P = y_win.dtype, y_win.shape[-1]
+        h = u_path.shape[0] + 1 - W
+        mu, sigma = window_encoder(
+            "x0_encoder", config.encoder,
+            _encoder_input(y_win, u_win, jnp.ones((1, W), dtype), W), D,
+        )
+        mu = mu + _first_frame(y_win, D)
+        with handlers.scope(prefix="f"):
+            post = sparse_gp_posterior(d_in=D + u_path.shape[-1], d_out=D,
+                                       config=config.gp)
+        noise_x = noise_variance("noise_x", D, config.init_noise_x, config.min_noise)
+        noise_y = noise_variance("noise_y", P, config.init_noise_y, config.min_noise)
+        k0, k_alpha, k_eps, k_y = jax.random.split(key, 4)
+        x0 = mu + sigma * jax.random.normal(k0, (num_paths, D), dtype)
+        alpha = post.sample_alpha(k_alpha, num_paths)
+        xs = np.asarray(_simulate(post, alpha, noise_x, x0, u_path, k_eps))
+        numpyro.deterministic("x_forecast", xs)
+        numpyro.deterministic("y_forecast", xs[:, W:, :P] + np.sqrt(np.asarray(
+            noise_y)) * np.asarray(jax.random.normal(k_y, (num_paths, h, P), dtype)))
+
     def predict(
         self,
         fitted: FittedModel,
@@ -432,29 +477,12 @@ class GPSSM(SVIArchitecture):
         if u_path.shape[0] < T_sim - 1:  # no controls: any length will do
             u_path = np.zeros((T_sim - 1, d_u), dtype)
         y_win = jnp.asarray(sequence.y[None, start:seed_length], dtype)
-        enc_in = _encoder_input(
-            y_win,
-            jnp.asarray(u_all[None, start:seed_length]),
-            jnp.ones((1, W), dtype),
-            W,
-        )
-        mu, sigma = apply_window_encoder(
-            params, "x0_encoder", config.encoder, enc_in, D
-        )
-        mu = mu + _first_frame(y_win, D)
-        post = layer_posterior(params, "f", D, config.gp)
-        noise_x = jnp.asarray(params["noise_x"], dtype) + config.min_noise
-        noise_y = jnp.asarray(params["noise_y"], dtype) + config.min_noise
-        key = jax.random.PRNGKey(seed)
-        k0, k_alpha, k_eps, k_y = jax.random.split(key, 4)
         S = num_paths
-        x0 = mu + sigma * jax.random.normal(k0, (S, D), dtype)
-        alpha = post.sample_alpha(k_alpha, S)
-        xs = _simulate(post, alpha, noise_x, x0, jnp.asarray(u_path), k_eps)
-        xs = np.asarray(xs)
-        y_sim = xs[:, W:, :P] + np.sqrt(np.asarray(noise_y)) * np.asarray(
-            jax.random.normal(k_y, (S, h, P), dtype)
-        )
+        out = run_forecast(self.forecast, params, y_win,
+                           jnp.asarray(u_all[None, start:seed_length]),
+                           jnp.asarray(u_path), config=config, num_paths=S,
+                           key=jax.random.PRNGKey(seed))
+        xs, y_sim = out["x_forecast"], out["y_forecast"]
         seed_part = np.broadcast_to(sequence.y[:seed_length], (S, seed_length, P))
         latent = np.full((S, seed_length + h, D), np.nan)
         latent[:, start:] = xs

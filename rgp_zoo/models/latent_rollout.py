@@ -5,9 +5,9 @@ The predictive of :meth:`rgp_zoo.models.latent_rgp.LatentRGP.predict`. Each of t
 
 1. draws its initial latent window :math:`\bar h_0` of every layer from the
    encoder's :math:`q(\bar h_0 \mid \text{last } W_0 \text{ seed frames})` plus
-   the recognition skip :math:`A y` (:func:`initial_latent_window`);
-2. draws one :math:`u \sim q(u)` per GP layer (:func:`layer_posteriors` gives the
-   layers' prediction-time caches and noise variances);
+   the recognition skip :math:`A y`;
+2. draws one :math:`u \sim q(u)` per GP layer (the layers' prediction-time
+   caches are declared by :func:`forecast`, the model in forecast mode);
 3. steps through the horizon in one ``lax.scan``: per layer
    :math:`h^{(l)}_t = f^{(l)} \mid u + \varepsilon`, then
    :math:`y_t = g \mid u + \varepsilon` (as GP-NARX, the correlation of f across
@@ -25,16 +25,20 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpyro
+from numpyro import handlers
 
+from rgp_zoo.core.forecast_mode import run_forecast
 from rgp_zoo.data.sequence import Sequence
-from rgp_zoo.gp.layer import GPLayerPosterior, layer_posterior
+from rgp_zoo.gp.layer import sparse_gp_posterior
+from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.models.latent_config import Config
-from rgp_zoo.models.latent_layers import layer_prefix, scoped_name
+from rgp_zoo.models.latent_layers import layer_scope
 from rgp_zoo.models.latent_windows import context_features
-from rgp_zoo.models.recognition import apply_window_encoder
+from rgp_zoo.models.recognition import window_encoder
 from rgp_zoo.models.rollout import control_windows
 
-__all__ = ["free_simulation", "initial_latent_window", "layer_posteriors"]
+__all__ = ["forecast", "free_simulation"]
 
 
 def free_simulation(
@@ -65,121 +69,105 @@ def free_simulation(
         latent paths (layers concatenated), the encoded ``h̄_0`` on the seed steps
         it covers, NaN before.
     """
-    C, H = config.context, config.num_layers
+    C = config.context
     d_y = int(np.shape(params["g/q_loc"])[0])
     u_all = sequence.u if config.lag_u > 0 else np.zeros((sequence.T, 0))
     u_win = control_windows(sequence, config.lag_u, seed_length, h_steps)
     u_win_g = u_win if config.control_to_emission else u_win[:, :0]
     dtype = jnp.asarray(params["noise_y"]).dtype
-    ctx_y = jnp.asarray(sequence.y[None, seed_length - C : seed_length], dtype)
-    ctx_u = jnp.asarray(u_all[None, seed_length - C : seed_length], dtype)
-    posts, post_g, noise_h, noise_y = layer_posteriors(params, config, d_y, dtype)
-    key = jax.random.PRNGKey(seed)
-    k_init, k_g, k_roll, *k_f = jax.random.split(key, 3 + H)
-    h0 = initial_latent_window(params, config, ctx_y, ctx_u, k_init, num_paths)
-    alphas = [p.sample_alpha(k, num_paths) for p, k in zip(posts, k_f, strict=True)]
-    alpha_g = post_g.sample_alpha(k_g, num_paths)
-    seed_y = jnp.asarray(
-        sequence.y[seed_length - config.y_lags : seed_length], dtype
-    )
-    ys, hs = _simulate(
-        tuple(posts),
-        tuple(alphas),
-        post_g,
-        alpha_g,
-        noise_h,
-        noise_y,
-        h0,
-        seed_y,
+    out = run_forecast(
+        forecast,
+        params,
+        jnp.asarray(sequence.y[None, seed_length - C : seed_length], dtype),
+        jnp.asarray(u_all[None, seed_length - C : seed_length], dtype),
+        jnp.asarray(sequence.y[seed_length - config.y_lags : seed_length], dtype),
         jnp.asarray(u_win, dtype),
         jnp.asarray(u_win_g, dtype),
-        k_roll,
+        config=config,
+        num_paths=num_paths,
+        key=jax.random.PRNGKey(seed),
     )
     seed_part = np.broadcast_to(
         sequence.y[:seed_length], (num_paths, seed_length, d_y)
     )
-    samples = np.concatenate([seed_part, np.asarray(ys)], axis=1)
-    return samples, _latent_paths(h0, hs, seed_length)
+    samples = np.concatenate([seed_part, np.asarray(out["y_forecast"])], axis=1)
+    return samples, _latent_paths(out["h0"], out["h_forecast"], seed_length)
 
 
-def layer_posteriors(
-    params: Mapping[str, Any], config: Config, d_y: int, dtype: Any
-) -> tuple[list[GPLayerPosterior], GPLayerPosterior, jax.Array, jax.Array]:
-    """The GP layers' prediction-time caches and their noise variances.
-
-    Returns:
-        The ``H`` transition layers' posteriors, the emission's, the transition
-        noise ``(H, D_h)`` and the observation noise ``(D_y,)`` (``min_noise``
-        added to both).
-    """
-    D, H = config.latent_dim, config.num_layers
-    posts = [
-        layer_posterior(
-            params, scoped_name(layer_prefix(i, H), "f"), D, config.transition
-        )
-        for i in range(H)
-    ]
-    post_g = layer_posterior(params, "g", d_y, config.emission)
-    noise_h = (
-        jnp.stack(
-            [
-                jnp.asarray(params[scoped_name(layer_prefix(i, H), "noise_h")], dtype)
-                for i in range(H)
-            ]
-        )
-        + config.min_noise
-    )
-    noise_y = jnp.asarray(params["noise_y"], dtype) + config.min_noise
-    return posts, post_g, noise_h, noise_y
-
-
-def initial_latent_window(
-    params: Mapping[str, Any],
-    config: Config,
+def forecast(
     ctx_y: jax.Array,
     ctx_u: jax.Array,
-    key: jax.Array,
+    seed_y: jax.Array,
+    u_win: jax.Array,
+    u_win_g: jax.Array,
+    *,
+    config: Config,
     num_paths: int,
-) -> jax.Array:
-    """Draws of every layer's initial window ``h̄_0`` from the encoder and the skip.
+    key: jax.Array,
+) -> None:
+    """The latent RGP in forecast mode (steps 1-3 of the module docstring).
+
+    Declares the fitted sites as the model and guide do (the ``encoder``, each
+    layer's ``recognition_skip``, ``f`` and ``noise_h``, then ``g`` and
+    ``noise_y``); run it with the fit's values bound to them
+    (:func:`~rgp_zoo.core.forecast_mode.run_forecast`).
 
     Args:
-        params: the fit's constrained params.
-        config: the fit's configuration.
         ctx_y: the ``C`` context frames before the forecast ``(1, C, D_y)``.
         ctx_u: their controls ``(1, C, D_u)`` (``D_u = 0`` without control).
-        key: the draws' PRNG key.
-        num_paths: ``S``.
+        seed_y: the last ``L_y`` true frames ``(L_y, D_y)``, oldest first.
+        u_win: control windows of the forecast steps ``(H_steps, L_u·D_u)`` (the
+            first layer's).
+        u_win_g: the emission's (``u_win`` with ``control_to_emission``, else
+            ``(H_steps, 0)``).
+        config: the fit's configuration.
+        num_paths: S.
+        key: PRNG key of the draws.
 
-    Returns:
-        ``h̄_0 (S, H, L_h, D_h)``, oldest first.
+    Records:
+        ``h0 (S, H, L_h, D_h)`` (the initial windows, oldest first),
+        ``y_forecast (S, H_steps, D_y)`` and ``h_forecast (S, H_steps, H·D_h)``.
     """
     C, L, D, H = config.context, config.lag_h, config.latent_dim, config.num_layers
-    dtype = ctx_y.dtype
-    d_y = ctx_y.shape[-1]
-    mu0, s0 = apply_window_encoder(
-        params,
-        "encoder",
-        config.encoder,
-        context_features(ctx_y, ctx_u, C, config.init_window),
-        H * L * D,
+    dtype, d_y = ctx_y.dtype, ctx_y.shape[-1]
+    mu0, s0 = window_encoder(
+        "encoder", config.encoder,
+        context_features(ctx_y, ctx_u, C, config.init_window), H * L * D,
     )
+    posts, skips, noise_h = [], [], []
+    for i in range(H):
+        with layer_scope(i, H):
+            skips.append(numpyro.param("recognition_skip", jnp.zeros((D, d_y), dtype)))
+            with handlers.scope(prefix="f"):
+                d_exo = u_win.shape[-1] if i == 0 else L * D
+                posts.append(sparse_gp_posterior(d_in=L * D + d_exo, d_out=D,
+                                                 config=config.transition))
+            noise_h.append(noise_variance("noise_h", D, config.init_noise_h,
+                                          config.min_noise))
+    with handlers.scope(prefix="g"):
+        post_g = sparse_gp_posterior(
+            d_in=L * D + config.y_lags * d_y + config.emission_u_lags * ctx_u.shape[-1],
+            d_out=d_y, config=config.emission,
+        )
+    noise_y = noise_variance("noise_y", d_y, config.init_noise_y, config.min_noise)
+    k_init, k_g, k_roll, *k_f = jax.random.split(key, 3 + H)
+    # the initial windows: the encoder's q(h̄_0) plus the recognition skip A y
     n_ctx = min(L, C)
     y_pre = jnp.concatenate(
         [jnp.zeros((L - n_ctx, d_y), dtype), ctx_y[0, C - n_ctx :]], axis=0
     )
-    skips = jnp.stack(
-        [
-            jnp.asarray(
-                params[scoped_name(layer_prefix(i, H), "recognition_skip")], dtype
-            )
-            for i in range(H)
-        ]
-    )  # (H, D, D_y)
-    loc0 = mu0.reshape(1, H, L, D) + jnp.einsum("lp,hdp->hld", y_pre, skips)[None]
-    return loc0 + s0.reshape(1, H, L, D) * jax.random.normal(
-        key, (num_paths, H, L, D), dtype
-    )  # oldest first
+    loc0 = mu0.reshape(1, H, L, D) + jnp.einsum(
+        "lp,hdp->hld", y_pre, jnp.stack(skips))[None]
+    h0 = loc0 + s0.reshape(1, H, L, D) * jax.random.normal(
+        k_init, (num_paths, H, L, D), dtype
+    )
+    alphas = [p.sample_alpha(k, num_paths) for p, k in zip(posts, k_f, strict=True)]
+    alpha_g = post_g.sample_alpha(k_g, num_paths)
+    ys, hs = _simulate(tuple(posts), tuple(alphas), post_g, alpha_g,
+                       jnp.stack(noise_h), noise_y, h0, seed_y, u_win, u_win_g, k_roll)
+    numpyro.deterministic("h0", h0)
+    numpyro.deterministic("y_forecast", ys)
+    numpyro.deterministic("h_forecast", hs)
 
 
 def _latent_paths(h0: jax.Array, hs: jax.Array, seed_length: int) -> np.ndarray:

@@ -83,6 +83,7 @@ import numpy as np
 import numpyro
 
 from rgp_zoo._fast import gru_states, recurrence, split_mlp, standard_normal
+from rgp_zoo.core.forecast_mode import site_value
 
 __all__ = [
     "RECOGNITION_KINDS",
@@ -562,18 +563,7 @@ def module_params(
     """The nested flax params of module ``name`` from flat ``name$params/…`` entries.
 
     Raises:
-        KeyError: the fitted parameters hold no such module.
+        MissingParameterError: the fitted parameters hold no such module (a
+            ``KeyError``).
     """
-    prefix = f"{name}$params/"
-    tree: dict[str, Any] = {}
-    for key, value in params.items():
-        if not key.startswith(prefix):
-            continue
-        *parents, leaf = key[len(prefix) :].split("/")
-        node = tree
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = jnp.asarray(value, dtype=dtype)
-    if not tree:
-        raise KeyError(f"no parameters of module {name!r} (expected keys {prefix}…)")
-    return tree
+    return site_value(params, f"{name}$params", dtype)

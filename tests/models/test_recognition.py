@@ -280,7 +280,7 @@ def test_encoder_registers_one_flax_module_and_round_trips():
     jax.tree.map(np.testing.assert_array_equal, rebuilt, tree)
     nested = nest_module_params(flat | {"noise": np.ones(1)})
     assert set(nested) == {"enc$params", "noise"}
-    with pytest.raises(KeyError, match="no parameters of module 'dec'"):
+    with pytest.raises(KeyError, match=r"no site 'dec\$params'"):
         module_params(flat, "dec")
 
 
