@@ -60,24 +60,30 @@ def coverage(samples: np.ndarray, truth: np.ndarray, level: float = 0.9) -> floa
 
 
 def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray:  # noqa: ANN001
-    """Simulated part ``(S, H, D)`` of a free simulation with the named sampler."""
+    """Simulated part ``(S, H, D)`` of a free simulation with the named sampler.
+
+    ``path u`` is the model's own forecast (``fitted.predict``, GP-NARX's forecast
+    mode); ``step u`` and ``mean u`` are the two diagnostic alternatives, written
+    here on the same layer posterior and rollout.
+    """
     from rgp_zoo.gp.layer import layer_posterior
     from rgp_zoo.infer.rollout import control_windows, narx_rollout
 
     cfg, L = fitted.config, 20
+    if sampler == "path u":
+        pred = fitted.predict(seq, seed_length=L, horizon=seq.T - L,
+                              num_paths=num_paths, seed=seed)
+        return pred.samples[:, L:]
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; valid: {list(SAMPLERS)}")
     P = seq.D_y
     post = layer_posterior(fitted.params, "f", P, cfg.gp)
     noise = jnp.asarray(fitted.params["noise"]) + cfg.min_noise
     u_win = jnp.asarray(control_windows(seq, cfg.lag_u, L, seq.T - L))
     seed_y = jnp.asarray(seq.y[L - cfg.lag_y : L])
-    k_alpha, k_roll = jax.random.split(jax.random.PRNGKey(seed))
-    if sampler == "path u":
-        alpha = post.sample_alpha(k_alpha, num_paths)
-    elif sampler == "mean u":
-        a_mean = post.alpha(post.q.loc)  # (P, M), α of q's mean
-        alpha = jnp.broadcast_to(a_mean, (num_paths,) + a_mean.shape)
-    elif sampler != "step u":
-        raise ValueError(f"unknown sampler {sampler!r}; valid: {list(SAMPLERS)}")
+    k_roll = jax.random.split(jax.random.PRNGKey(seed))[1]
+    a_mean = post.alpha(post.q.loc)  # (P, M), α of q's mean
+    alpha = jnp.broadcast_to(a_mean, (num_paths,) + a_mean.shape)
 
     def step(x, k, t):  # noqa: ANN001, ANN202
         if sampler == "step u":
