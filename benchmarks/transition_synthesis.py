@@ -67,7 +67,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 BASE_CONFIGS = {
     "gp_narx": {"lag_y": 20, "lag_u": 20, "gp": {"num_inducing": 80}},
-    # the configuration benchmarks/cmu_walk_latent.py trains well on CMU walking
+    # the latent_v1 preset's configuration, which trains well on CMU walking
     # (analytic estimator, small initial noises), with D_h = 2 and M = 60; the
     # recognition kind is pinned so the result does not follow the default
     "latent_rgp": {
@@ -87,7 +87,7 @@ PHASE_COLOURS = {"seed": "0.4", "walk": "tab:green", "blend": "tab:orange",
 def train_config(steps: int, lr: float | None) -> TrainConfig:
     """The staged schedule: 0.05 / 0.02 (noise frozen) / 0.01 over a fifth, a fifth
     and the rest of ``steps``; with ``lr``, half the steps at ``lr`` and half at
-    ``lr / 4`` (benchmarks/cmu_walk_latent.py)."""
+    ``lr / 4`` (the latent_v1 preset's schedule)."""
     s = steps
     if lr is None:
         stages = (
@@ -148,7 +148,7 @@ def add_model_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--lr", type=float, default=None,
                     help="two stages, half the steps at LR and half at LR/4 "
-                    "(benchmarks/cmu_walk_latent.py); default: the staged GP-NARX "
+                    "(the latent_v1 preset's schedule); default: the staged GP-NARX "
                     "schedule 0.05 / 0.02 (noise frozen) / 0.01")
     ap.add_argument("--switch", type=int, default=60)
     ap.add_argument("--blend", type=int, default=15)

@@ -64,7 +64,7 @@ GP-NARX*).
 Training note: with the thesis's learning rates (Adam at 0.2/0.1/0.05) the coupled
 variants fall into the all-noise optimum in the first stage (kernel variance → 0,
 noise → 1, forecasts of the normalised mean); a tenth of those rates trains every
-variant (see ``benchmarks/thesis_narx.py`` and the ``fo_v*`` presets).
+variant (the ``fo_v*`` presets, which the ``thesis`` suite runs).
 
 References: Mattos et al. 2016 (RGP); Wang 2018 (thesis, ch. 4, eq. 4.2–4.5);
 Hensman et al. 2013 (SVGP).

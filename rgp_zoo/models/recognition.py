@@ -60,11 +60,12 @@ toy_control, 4.2a     1.662 / 0.391    1.622 / 0.362    1.681 / 0.057
 
 ``gru`` has the best ELBO everywhere and is the only kind that learns the
 controlled system; ``control`` forecasts the 4.2b sine best despite a much looser
-bound. On CMU walking (latent V1, D_h = 1, ``benchmarks/cmu_walk_latent.py``)
-``gru`` matched ``window``'s test MSE (0.343 0.249 0.278 0.301 against 0.344
-0.251 0.277 0.302) and trained in about half the time (167–225 s against 373 s),
-because its backward scan replaces a ``W``-frame feature window per step.
-The default is therefore ``gru``.
+bound. The class default is therefore ``gru``; it trains in about half the time
+of ``window`` on CMU walking, because its backward scan replaces a ``W``-frame
+feature window per step. The mocap presets do not take the default: they use
+the kind chosen on training data by the ``select_on_training`` suite (latent V1,
+each of subject 35's four training walks left out in turn, mean held-out honest
+MSE: ``window`` 0.442, ``gru`` 0.445, ``control`` 0.450).
 
 Cost per step of the scan: one MLP pass, ``O(B · Σ_k n_k n_{k+1})`` for layer
 widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
