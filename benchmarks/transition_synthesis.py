@@ -219,32 +219,18 @@ def main() -> None:  # noqa: D103
 
     walk_test = [x for x in ds.test if x.label == "walk"]
     run_all = [x for x in (*ds.train, *ds.test) if x.label == "run"]
-    seed_raw = walk_test[0]
-    seed_seq = by_class["walk"].transform(seed_raw)
     T = 20 + args.horizon
-    run_u = np.concatenate([r.u for r in run_all])
-    controls = np.concatenate([seed_raw.u[: args.switch], run_u])[:T]
+    controls = np.concatenate([walk_test[0].u[: args.switch],
+                               *[r.u for r in run_all]])[:T]
     if controls.shape[0] < T:
         raise SystemExit(f"not enough control frames for T={T}")
     t0 = time.perf_counter()
     pred, _ = synthesise_transition(
-        fitted, seed_seq, end_class="run", switch=args.switch, blend=args.blend,
-        horizon=args.horizon, controls=controls, normalisers=by_class,
-        num_paths=args.paths, seed=args.seed,
+        fitted, by_class["walk"].transform(walk_test[0]), end_class="run",
+        switch=args.switch, blend=args.blend, horizon=args.horizon,
+        controls=controls, normalisers=by_class, num_paths=args.paths, seed=args.seed,
     )
     pred_s = time.perf_counter() - t0
-    path = pred.samples[0]  # one sample path (a mean path blurs the gait)
-    hips = _hip_channels(ds.train[0].y_names)
-    rate = ds.frame_rate
-    f_walk = float(np.mean([stride_frequency(x.y, rate, hips) for x in walk_test]))
-    f_run = float(np.mean([stride_frequency(x.y, rate, hips) for x in run_all]))
-    after = args.switch + args.blend
-    f_gen_paths = [stride_frequency(p[after:], rate, hips) for p in pred.samples]
-    f_gen_before = [stride_frequency(p[20:args.switch], rate, hips) for p in pred.samples]
-
-    def swing(y: np.ndarray) -> float:  # hip-flexion amplitude: sd over time, degrees
-        return float(np.mean(np.std(y[:, list(hips)], axis=0)))
-
     result = {
         "base": args.base, "base_config": base_config,
         "control_to_emission": bool(base_config.get("control_to_emission", False)),
@@ -255,6 +241,33 @@ def main() -> None:  # noqa: D103
         "final_elbo_per_obs": round(float(fitted.final_elbo_per_obs), 4),
         "synthesis_seconds": round(pred_s, 2), "switch": args.switch,
         "blend": args.blend, "horizon": args.horizon, "paths": args.paths,
+        **_gait_measures(pred.samples, walk_test, run_all, ds, args),
+        "command": _command(args, defaults),
+        "commit": _commit(),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    out = ROOT / "benchmarks" / "results" / f"transition_{args.tag}.json"
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    _write_assets(pred.samples[0], walk_test[0], run_all, ds, args,
+                  result["control_to_emission"])
+
+
+def _gait_measures(samples, walk_test, run_all, ds, args) -> dict:  # noqa: ANN001
+    """Stride frequency, controllability and hip swing of the synthesised paths
+    ``(S, T, D)`` after the blend, beside the recorded walks and runs."""
+    hips = _hip_channels(ds.train[0].y_names)
+    rate = ds.frame_rate
+    f_walk = float(np.mean([stride_frequency(x.y, rate, hips) for x in walk_test]))
+    f_run = float(np.mean([stride_frequency(x.y, rate, hips) for x in run_all]))
+    after = args.switch + args.blend
+    f_gen_paths = [stride_frequency(p[after:], rate, hips) for p in samples]
+    f_gen_before = [stride_frequency(p[20:args.switch], rate, hips) for p in samples]
+
+    def swing(y: np.ndarray) -> float:  # hip-flexion amplitude: sd over time, degrees
+        return float(np.mean(np.std(y[:, list(hips)], axis=0)))
+
+    return {
         "stride_hz_real_walk": round(f_walk, 3), "stride_hz_real_run": round(f_run, 3),
         "stride_hz_generated_before_switch_median": round(float(np.median(f_gen_before)), 3),
         "stride_hz_generated_after_blend_median": round(float(np.median(f_gen_paths)), 3),
@@ -266,20 +279,19 @@ def main() -> None:  # noqa: D103
         "hip_flexion_sd_deg_real_run": round(
             float(np.mean([swing(x.y) for x in run_all])), 2),
         "hip_flexion_sd_deg_generated_after_blend_median": round(
-            float(np.median([swing(p[after:]) for p in pred.samples])), 2),
+            float(np.median([swing(p[after:]) for p in samples])), 2),
         "stride_hz_generated_after_blend_iqr": [
             round(float(q), 3) for q in np.percentile(f_gen_paths, [25, 75])],
-        "command": _command(args, defaults),
-        "commit": _commit(),
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }
-    out = ROOT / "benchmarks" / "results" / f"transition_{args.tag}.json"
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
 
+
+def _write_assets(path, seed_raw, run_all, ds, args, obs_control: bool) -> None:  # noqa: ANN001
+    """The strip (real walk then real run above, the synthesised path ``(T, D)``
+    below) and the GIF of the synthesised path, into ``docs/assets``."""
     from rgp_zoo.viz.skeleton import animate_gif, frame_strip
 
-    skel = ds.skeleton
+    skel, rate = ds.skeleton, ds.frame_rate
+    T, after = path.shape[0], args.switch + args.blend
     real = np.concatenate([seed_raw.y[: args.switch], *[r.y for r in run_all]])[:T]
     assets = ROOT / "docs" / "assets"
     phases = frame_phases(T, args.switch, args.blend)
@@ -289,7 +301,7 @@ def main() -> None:  # noqa: D103
     frames = sorted({0, 19, 40, args.switch - 1, args.switch + args.blend // 3,
                      args.switch + 2 * args.blend // 3, after, after + 40, after + 90,
                      T - 1})
-    ctl = " + obs-layer control" if result["control_to_emission"] else ""
+    ctl = " + obs-layer control" if obs_control else ""
     frame_strip(assets / f"transition_{args.tag}_strip.png", skel,
                 skel.forward_kinematics(real), skel.forward_kinematics(path),
                 frame_rate=rate, frames=[f for f in frames if 0 <= f < T],
