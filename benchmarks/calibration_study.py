@@ -135,13 +135,14 @@ def horizon_coverage(samples: np.ndarray, truth: np.ndarray) -> list[float]:
 
 
 def fit(arch, preset, train, seed: int):  # noqa: ANN001, ANN201
-    """Fit ``preset`` on ``train`` (original units) under its normalisation."""
-    from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
-    from rgp_zoo.infer import fit_model
+    """Fit ``preset`` on ``train`` (original units) as the harness does
+    (:func:`rgp_zoo.bench.forecasting.fit_preset`: its delay, normalisation and
+    training schedule)."""
+    from rgp_zoo.bench.forecasting import fit_preset
 
-    p = preset.protocol
-    train_n = normalise_batch(train, fit_normalisers(train, p.normalisation, normalise_u=p.normalise_u))
-    return fit_model(arch, train_n, preset.build_config(arch), preset.train, seed=seed)
+    fitted, *_ = fit_preset(arch, preset, train, train_config=preset.train_config(),
+                            seed=seed)
+    return fitted
 
 
 def spread_factor(arch, preset, train, seed: int, num_paths: int) -> tuple[float, list[dict]]:  # noqa: ANN001
