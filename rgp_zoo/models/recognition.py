@@ -46,26 +46,26 @@ The observation kinds read from ``t`` onwards because the exact posterior of a
 (Krishnan et al. 2017, "Structured inference networks"); ``control`` sees no
 observations after the initial window.
 
-Measured (``benchmarks/recognition_choice.py``,
-latent RGP, 800 Adam steps, 2 seeds; final ELBO per observation / free-simulation
-MSE, seed excluded):
+The class default is chosen on training data by the suite
+``recognition_choice`` (``python -m rgp_zoo.bench run --suite recognition_choice``;
+latent RGP, 800 Adam steps, 3 seeds, the three kinds on the same data and
+schedule) by a rule fixed before its run: the kind with the highest mean final
+training ELBO per observation (the same model; the kinds differ only in q(h), so
+the higher bound is the better posterior). Mean final ELBO per observation:
 
 ====================  ===============  ===============  ===============
 problem               control          window           gru
 ====================  ===============  ===============  ===============
-sine, Fig. 4.2a       3.246 / 0.0001   3.225 / 0.0001   3.264 / 0.0001
-sine, Fig. 4.2b       0.207 / 0.0019   0.744 / 0.0061   0.822 / 0.0204
-toy_control, 4.2a     1.662 / 0.391    1.622 / 0.362    1.681 / 0.057
+sine (latent_toy*)    3.005 ± 0.047    2.917 ± 0.010    2.932 ± 0.076
+toy control system    0.591 ± 0.019    0.561 ± 0.009    0.575 ± 0.002
 ====================  ===============  ===============  ===============
 
-``gru`` has the best ELBO everywhere and is the only kind that learns the
-controlled system; ``control`` forecasts the 4.2b sine best despite a much looser
-bound. The class default is therefore ``gru``; it trains in about half the time
-of ``window`` on CMU walking, because its backward scan replaces a ``W``-frame
-feature window per step. The mocap presets do not take the default: they use
-the kind chosen on training data by the ``select_on_training`` suite (latent V1,
-each of subject 35's four training walks left out in turn, mean held-out honest
-MSE: ``window`` 0.442, ``gru`` 0.445, ``control`` 0.450).
+``control`` is highest on both, within one or two standard errors of ``gru``
+(the rule decides), so it is the class default; the test scores sit beside it in
+``docs/results/recognition_choice.md``. The mocap presets do not take the
+default: they use the kind chosen on training walks by the ``select_on_training``
+suite (latent V1, each of subject 35's four training walks left out in turn, mean
+held-out honest MSE: ``window`` 0.442, ``gru`` 0.445, ``control`` 0.450).
 
 Cost per step of the scan: one MLP pass, ``O(B · Σ_k n_k n_{k+1})`` for layer
 widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
@@ -139,8 +139,8 @@ class RecognitionConfig:
     """The recurrent step recognition ``q(h_t | h̄_{t−1}, e_t, c_t)``.
 
     Attributes:
-        kind: observation features, ``"control"`` (thesis), ``"window"`` or
-            ``"gru"`` (see the module docstring for the measured comparison).
+        kind: observation features, ``"control"`` (thesis; the default, chosen
+            on training data, see the module docstring), ``"window"`` or ``"gru"``.
         hidden: MLP hidden widths (thesis: ``(200, 200)``), each > 0; ``()`` is
             a linear map.
         window: W, frames read by kind ``"window"`` (> 0).
@@ -149,7 +149,7 @@ class RecognitionConfig:
         min_scale: floor added to σ (> 0).
     """
 
-    kind: str = "gru"
+    kind: str = "control"
     hidden: tuple[int, ...] = (200, 200)
     window: int = 10
     gru_size: int = 32

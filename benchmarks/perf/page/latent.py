@@ -68,8 +68,8 @@ def _aot_compiles(report: dict) -> tuple[str, float]:
 def latent_targets(report: dict) -> str:
     """The ≤ 2x NARX and ≤ 5 s judgements of the latent table.
 
-    The thesis's recognition (``control``), the default (``gru``), Fig. 4.2b and
-    GP-SSM are judged; the ``window`` kind is reported beside them with the work its
+    The thesis's recognition (``control``, also the default), ``gru``, Fig. 4.2b
+    and GP-SSM are judged; the ``window`` kind is reported beside them with the work its
     feature columns add (computed from the sizes and this run's GEMM rate).
     """
     from rgp_zoo.models.recognition import RecognitionConfig  # noqa: PLC0415
@@ -86,8 +86,8 @@ def latent_targets(report: dict) -> str:
     else:
         compile_status = target(slow <= 5)
     text = (
-        "Target ≤ 2x NARX, judged on the thesis's recognition (`control`: the MLP on "
-        "[h̄, ū]), the default (`gru`), Fig. 4.2b and GP-SSM: worst "
+        "Target ≤ 2x NARX, judged on the thesis's recognition and the default "
+        "(`control`: the MLP on [h̄, ū]), `gru`, Fig. 4.2b and GP-SSM: worst "
         f"{worst:.2f}x ({target(worst <= 2)}); compile ≤ 5 s: slowest first step "
         f"{slow:.1f} s ({compile_status})" + _cached_first_step(report) + "."
         + aot_text
@@ -103,7 +103,7 @@ def latent_targets(report: dict) -> str:
         ms = 1000.0 * flop / (rate * 1e9)
         extra = ms / narx["ms_step"]
         text += (
-            f" The `window` kind (an option: neither the thesis's nor the default) "
+            f" The `window` kind (an option: neither the thesis's nor judged) "
             f"reads {window['x_narx']:.2f}x: its first layer also multiplies the "
             f"W·(D_y + 1) = {width} feature columns of every step, {flop / 1e9:.2f} "
             f"GFLOP more per step than `control` (the product and its weight "
