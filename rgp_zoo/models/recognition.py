@@ -56,11 +56,11 @@ the higher bound is the better posterior). Mean final ELBO per observation:
 ====================  ===============  ===============  ===============
 problem               control          window           gru
 ====================  ===============  ===============  ===============
-sine (latent_toy*)    3.005 ± 0.047    2.917 ± 0.010    2.932 ± 0.076
-toy control system    0.591 ± 0.019    0.561 ± 0.009    0.575 ± 0.002
+sine (latent_toy*)    3.005 ± 0.047    2.917 ± 0.010    2.983 ± 0.086
+toy control system    0.591 ± 0.019    0.561 ± 0.009    0.574 ± 0.027
 ====================  ===============  ===============  ===============
 
-``control`` is highest on both, within one or two standard errors of ``gru``
+``control`` is highest on both, within one standard error of ``gru``
 (the rule decides), so it is the class default; the test scores sit beside it in
 ``docs/results/recognition_choice.md``. The mocap presets do not take the
 default: they use the kind chosen on training walks by the ``select_on_training``
