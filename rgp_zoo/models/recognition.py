@@ -64,8 +64,9 @@ toy control system    0.591 ± 0.019    0.561 ± 0.009    0.574 ± 0.027
 (the rule decides), so it is the class default; the test scores sit beside it in
 ``docs/results/recognition_choice.md``. The mocap presets do not take the
 default: they use the kind chosen on training walks by the ``select_on_training``
-suite (latent V1, each of subject 35's four training walks left out in turn, mean
-held-out honest MSE: ``window`` 0.442, ``gru`` 0.445, ``control`` 0.450).
+suite (latent V1, each of subject 35's four training walks left out in turn, 3
+seeds, mean held-out honest MSE: ``window`` 0.4457, ``gru`` 0.4462, ``control``
+0.4483).
 
 Cost per step of the scan: one MLP pass, ``O(B · Σ_k n_k n_{k+1})`` for layer
 widths ``n_k``; the GRU adds one backward scan ``O(B T G (G + F))``.
