@@ -66,7 +66,7 @@ def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray
     mode); ``step u`` and ``mean u`` are the two diagnostic alternatives, written
     here on the same layer posterior and rollout.
     """
-    from rgp_zoo.gp.layer import layer_posterior
+    from rgp_zoo.gp.posterior import layer_posterior
     from rgp_zoo.infer.rollout import control_windows, narx_rollout
 
     cfg, L = fitted.config, 20
@@ -100,7 +100,7 @@ def simulate(fitted, seq, sampler: str, num_paths: int, seed: int) -> np.ndarray
 def one_step(fitted, seq, num_draws: int = 200, seed: int = 0) -> dict[str, float]:  # noqa: ANN001
     """Teacher-forced one-step predictive at the true windows of ``seq``."""
     from rgp_zoo.data.windows import narx_windows
-    from rgp_zoo.gp.layer import layer_posterior
+    from rgp_zoo.gp.posterior import layer_posterior
 
     cfg = fitted.config
     X, Y = narx_windows(seq, cfg.lag_y, cfg.lag_u)

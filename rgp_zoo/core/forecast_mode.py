@@ -2,7 +2,7 @@
 
 An architecture's free simulation is a NumPyro function that declares the param
 sites it needs through the same helpers its ``model`` and ``guide`` use (the
-sparse-GP layer's :func:`~rgp_zoo.gp.layer.sparse_gp_posterior`,
+sparse-GP layer's :func:`~rgp_zoo.gp.posterior.sparse_gp_posterior`,
 :func:`~rgp_zoo.gp.likelihoods.noise_variance` …) and records the paths as a
 ``numpyro.deterministic`` site. :func:`run_forecast` runs it under
 ``handlers.substitute`` with the fitted values, so a site's name is written once,

@@ -17,7 +17,7 @@ Hence one code path with ``B = A`` (whiten) or ``B = L_z⁻ᵀ A``; the marginal
 variance is ``k_xx − Σ_m A² + Σ_k (Fᵀ B)² + Σ_m d B²``. A point ``u`` (``S = 0``)
 gives ``p(f | u)`` itself, which the sampled-u estimator of the training layer uses.
 
-Prediction and rollouts (``GPLayerPosterior.f_given_u`` in :mod:`rgp_zoo.gp.layer`,
+Prediction and rollouts (``GPLayerPosterior.f_given_u`` in :mod:`rgp_zoo.gp.posterior`,
 which the ``predict`` of every GP architecture and the GP-SSM's training rollout
 call) evaluate the same point-``u`` conditional with one ``u`` per sample path:
 the mean as ``K_xz α`` with ``α = K_zz⁻¹ u`` from :func:`inducing_weights`

@@ -55,7 +55,6 @@ from rgp_zoo.gp.layer import (
     init_inducing_inputs,
     sparse_gp_guide,
     sparse_gp_model,
-    sparse_gp_posterior,
 )
 from rgp_zoo.gp.likelihoods import (
     gaussian_expected_log_lik,
@@ -63,6 +62,7 @@ from rgp_zoo.gp.likelihoods import (
     student_t_df,
     student_t_expected_log_lik,
 )
+from rgp_zoo.gp.posterior import sparse_gp_posterior
 from rgp_zoo.models.base import (
     IDENTITY_WHEN_SET,
     ConfigError,

@@ -47,7 +47,7 @@ encoder ``x0_encoder$params``.
 The transition has to be evaluated inside the time recursion, so the model
 declares the layer's sites once through ``sparse_gp_model`` (traced at the initial
 inputs) and rolls out with the layer's prediction cache
-(:func:`~rgp_zoo.gp.layer.layer_posterior`, ``f_given_u``) — the same code path
+(:func:`~rgp_zoo.gp.posterior.layer_posterior`, ``f_given_u``) — the same code path
 as :meth:`GPSSM.predict`.
 
 Cost per SVI step ``O(M³ + T_sub · B · D_x · M)`` with shared kernel and Z, plus
@@ -76,17 +76,14 @@ from rgp_zoo.data.subsequences import (
     subsequences,
     weighted_observations,
 )
-from rgp_zoo.gp.layer import (
+from rgp_zoo.gp.layer import SparseGPConfig, q_u, sparse_gp_guide, sparse_gp_model
+from rgp_zoo.gp.likelihoods import noise_variance
+from rgp_zoo.gp.posterior import (
     GPLayerPosterior,
-    SparseGPConfig,
     layer_params,
     layer_posterior,
-    q_u,
-    sparse_gp_guide,
-    sparse_gp_model,
     sparse_gp_posterior,
 )
-from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.models.base import (
     ConfigError,
     FittedModel,
@@ -200,7 +197,7 @@ def _declare_transition(
     """Declare the transition layer's sites; return its cache and ``u``'s draw.
 
     The sites are declared under ``scope(prefix)``, and the cache is built from
-    the layer's own params (:func:`~rgp_zoo.gp.layer.layer_params`).
+    the layer's own params (:func:`~rgp_zoo.gp.posterior.layer_params`).
 
     ``sparse_gp_model`` declares ``Z``, the kernel and ``u`` (its moments at ``X0``
     are not needed); ``q_u`` reads q(u)'s params, which ``layer_posterior`` wants.

@@ -30,8 +30,8 @@ from numpyro import handlers
 
 from rgp_zoo.core.forecast_mode import run_forecast
 from rgp_zoo.data.sequence import Sequence
-from rgp_zoo.gp.layer import sparse_gp_posterior
 from rgp_zoo.gp.likelihoods import noise_variance
+from rgp_zoo.gp.posterior import sparse_gp_posterior
 from rgp_zoo.models.latent_config import Config
 from rgp_zoo.models.latent_layers import layer_scope
 from rgp_zoo.models.latent_windows import context_features

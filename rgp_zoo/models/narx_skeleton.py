@@ -87,8 +87,9 @@ import numpyro
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import narx_windows
-from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.gp.likelihoods import gaussian_expected_log_lik, noise_variance
+from rgp_zoo.gp.posterior import layer_posterior
 from rgp_zoo.gp.stack import (
     StackLayout,
     check_stackable,

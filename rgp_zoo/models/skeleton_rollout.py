@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rgp_zoo.gp.layer import GPLayerPosterior
+from rgp_zoo.gp.posterior import GPLayerPosterior
 from rgp_zoo.models.rollout import narx_rollout
 
 __all__ = ["HORIZON_BUCKET", "RolloutPlan", "simulate"]
@@ -72,7 +72,7 @@ def simulate(
         plan: the step's wiring (static: one compilation per plan).
         posts: each joint's layer posterior (topological order).
         alphas: each joint's ``u`` draws ``(S, P_j, M)`` as
-            :meth:`~rgp_zoo.gp.layer.GPLayerPosterior.sample_alpha` gives them.
+            :meth:`~rgp_zoo.gp.posterior.GPLayerPosterior.sample_alpha` gives them.
         noises: each joint's noise variance ``(P_j,)``.
         seed_y: the last ``history`` true frames ``(history, D_y)``, oldest first.
         u_win: control windows ``(H, L_u·D_u)``, one per simulated step.

@@ -299,7 +299,7 @@ def test_layer_posterior_matches_the_eager_factors_and_escalates_jitter():
     """The jitted prediction cache equals the factors computed op by op, and a
     kernel matrix the one-jitter factor fails on goes through cholesky's
     escalating jitter (as the eager code did)."""
-    from rgp_zoo.gp.layer import layer_posterior
+    from rgp_zoo.gp.posterior import layer_posterior
 
     rng = np.random.default_rng(7)
     cfg = SparseGPConfig(num_inducing=5, q_family="mean_field", jitter=1e-6)

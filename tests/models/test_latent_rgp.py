@@ -11,7 +11,8 @@ from numpyro.infer import TraceMeanField_ELBO
 
 from rgp_zoo.data import Sequence, SequenceBatch, WindowError, toy
 from rgp_zoo.data.toy import _smooth_random_control
-from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.gp.posterior import layer_posterior
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.infer.fit import DivergenceError

@@ -13,7 +13,8 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo.data import toy
 from rgp_zoo.data.mocap.hierarchy import CMU_HIERARCHY
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
-from rgp_zoo.gp.layer import SparseGPConfig, layer_posterior
+from rgp_zoo.gp.layer import SparseGPConfig
+from rgp_zoo.gp.posterior import layer_posterior
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
