@@ -42,7 +42,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -51,6 +50,8 @@ from typing import Any
 import numpy as np
 
 import rgp_zoo
+from rgp_zoo.bench.provenance import git_commit
+from rgp_zoo.data.mocap.plausibility import HIP_FLEXION, hip_swing
 from rgp_zoo.data.normalise import fit_normalisers, normalise_batch
 from rgp_zoo.data.registry import load_dataset
 from rgp_zoo.infer import fit_model
@@ -187,18 +188,6 @@ def _command(args: argparse.Namespace, defaults: argparse.Namespace) -> str:
     return " ".join(parts)
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                              capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _hip_channels(names: tuple[str, ...]) -> tuple[int, ...]:
-    return tuple(names.index(n) for n in ("lfemur.rx", "rfemur.rx"))
-
-
 def main() -> None:  # noqa: D103
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_model_arguments(ap)
@@ -243,7 +232,7 @@ def main() -> None:  # noqa: D103
         "blend": args.blend, "horizon": args.horizon, "paths": args.paths,
         **_gait_measures(pred.samples, walk_test, run_all, ds, args),
         "command": _command(args, defaults),
-        "commit": _commit(),
+        "commit": git_commit(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
     }
     out = ROOT / "benchmarks" / "results" / f"transition_{args.tag}.json"
@@ -256,16 +245,14 @@ def main() -> None:  # noqa: D103
 def _gait_measures(samples, walk_test, run_all, ds, args) -> dict:  # noqa: ANN001
     """Stride frequency, controllability and hip swing of the synthesised paths
     ``(S, T, D)`` after the blend, beside the recorded walks and runs."""
-    hips = _hip_channels(ds.train[0].y_names)
+    names = ds.train[0].y_names
+    hips = tuple(names.index(n) for n in HIP_FLEXION)
     rate = ds.frame_rate
     f_walk = float(np.mean([stride_frequency(x.y, rate, hips) for x in walk_test]))
     f_run = float(np.mean([stride_frequency(x.y, rate, hips) for x in run_all]))
     after = args.switch + args.blend
     f_gen_paths = [stride_frequency(p[after:], rate, hips) for p in samples]
     f_gen_before = [stride_frequency(p[20:args.switch], rate, hips) for p in samples]
-
-    def swing(y: np.ndarray) -> float:  # hip-flexion amplitude: sd over time, degrees
-        return float(np.mean(np.std(y[:, list(hips)], axis=0)))
 
     return {
         "stride_hz_real_walk": round(f_walk, 3), "stride_hz_real_run": round(f_run, 3),
@@ -275,11 +262,11 @@ def _gait_measures(samples, walk_test, run_all, ds, args) -> dict:  # noqa: ANN0
             controllability(float(np.median(f_gen_paths)), f_walk, f_run), 3),
         # a stride frequency means little without a stride: the hip swing beside it
         "hip_flexion_sd_deg_real_walk": round(
-            float(np.mean([swing(x.y) for x in walk_test])), 2),
+            float(np.mean([hip_swing(x.y, names) for x in walk_test])), 2),
         "hip_flexion_sd_deg_real_run": round(
-            float(np.mean([swing(x.y) for x in run_all])), 2),
+            float(np.mean([hip_swing(x.y, names) for x in run_all])), 2),
         "hip_flexion_sd_deg_generated_after_blend_median": round(
-            float(np.median([swing(p[after:]) for p in samples])), 2),
+            float(np.median(hip_swing(samples[:, after:], names))), 2),
         "stride_hz_generated_after_blend_iqr": [
             round(float(q), 3) for q in np.percentile(f_gen_paths, [25, 75])],
     }

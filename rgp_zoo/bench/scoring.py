@@ -331,42 +331,34 @@ def score_plausibility(
     out = dict.fromkeys(PLAUSIBILITY_SCORES, float("nan"))
     if H < 2 or not np.isfinite(y).all():
         return out
-    out.update(_foot_skates(p, y, ok, skeleton, frame_rate, q))
+    out.update(_foot_skates(p, y, skeleton, frame_rate, q))
     out.update(_motion_ratios(p, y, ok, list(names), moving))
     return out
-
-
-def _skate(
-    v: np.ndarray, skeleton: Any, frame_rate: float | None, q: float
-) -> np.ndarray:
-    """Foot skate per motion of ``v (K, H, D)``: ``(K,)`` (NaN without a rate)."""
-    from rgp_zoo.data.mocap.plausibility import path_foot_skates
-
-    return path_foot_skates(v, skeleton, frame_rate, ground_percentile=q)
 
 
 def _foot_skates(
     p: np.ndarray,
     y: np.ndarray,
-    ok: np.ndarray,
     skeleton: Any,
     frame_rate: float | None,
     q: float,
 ) -> dict[str, float]:
     """The ``foot_skate_*`` scores of the simulated ``p (S, H, D)`` and ``y (H, D)``.
 
-    ``foot_skate_mean_path`` is left out when the mean path is not finite.
+    One forward-kinematics pass over the paths, their mean and the recording; a
+    diverged path scores NaN. ``foot_skate_mean_path`` is left out when the mean
+    path is not finite.
     """
-    per_path = np.full(p.shape[0], float("nan"))
-    per_path[ok] = _skate(p[ok], skeleton, frame_rate, q)
-    out = {"foot_skate_path_median": _median(per_path)}
+    from rgp_zoo.data.mocap.plausibility import path_foot_skates
+
     with np.errstate(all="ignore"):
         mean_path = p.mean(axis=0)
+    skates = path_foot_skates(np.concatenate([p, mean_path[None], y[None]]),
+                              skeleton, frame_rate, ground_percentile=q)
+    out = {"foot_skate_path_median": _median(skates[:-2]),
+           "foot_skate_recorded": float(skates[-1])}
     if np.isfinite(mean_path).all():
-        out["foot_skate_mean_path"] = float(
-            _skate(mean_path[None], skeleton, frame_rate, q)[0]
-        )
-    out["foot_skate_recorded"] = float(_skate(y[None], skeleton, frame_rate, q)[0])
+        out["foot_skate_mean_path"] = float(skates[-2])
     return out
 
 

@@ -42,7 +42,6 @@ from rgp_zoo.gp.linalg import cholesky, triangular_inverse
 
 __all__ = [
     "GPLayerPosterior",
-    "layer_params",
     "layer_posterior",
     "sparse_gp_posterior",
 ]
@@ -145,26 +144,6 @@ def _posterior_factors(
 _posterior_factors_jit = jax.jit(
     _posterior_factors, static_argnames=("config", "d_out")
 )
-
-
-def layer_params(params: Mapping[str, Any], prefix: str) -> dict[str, jax.Array]:
-    """The parameters of the layer declared under ``scope(prefix=prefix)``.
-
-    Args:
-        params: values by full site name, as a fit or a trace returns them.
-        prefix: the layer's scope prefix (``"f"``, ``"layer0/f"``; ``""`` for a
-            layer declared outside any scope).
-
-    Returns:
-        The layer's own values by the names it declares them under (``Z``,
-        ``kernel/variance``, ``q_loc`` …; see the module docstring): the site
-        names NumPyro's ``handlers.scope`` gives them are ``f"{prefix}/{name}"``.
-    """
-    if not prefix:
-        return {k: jnp.asarray(v) for k, v in params.items()}
-    start = f"{prefix}/"
-    return {k[len(start):]: jnp.asarray(v) for k, v in params.items()
-            if k.startswith(start)}
 
 
 def sparse_gp_posterior(

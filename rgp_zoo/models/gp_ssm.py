@@ -80,7 +80,6 @@ from rgp_zoo.gp.layer import SparseGPConfig, q_u, sparse_gp_guide, sparse_gp_mod
 from rgp_zoo.gp.likelihoods import noise_variance
 from rgp_zoo.gp.posterior import (
     GPLayerPosterior,
-    layer_params,
     layer_posterior,
     sparse_gp_posterior,
 )
@@ -196,11 +195,11 @@ def _declare_transition(
 ) -> tuple[GPLayerPosterior, jax.Array]:
     """Declare the transition layer's sites; return its cache and ``u``'s draw.
 
-    The sites are declared under ``scope(prefix)``, and the cache is built from
-    the layer's own params (:func:`~rgp_zoo.gp.posterior.layer_params`).
-
+    The sites are declared under ``scope(prefix)`` in a trace of their own:
     ``sparse_gp_model`` declares ``Z``, the kernel and ``u`` (its moments at ``X0``
-    are not needed); ``q_u`` reads q(u)'s params, which ``layer_posterior`` wants.
+    are not needed), ``q_u`` q(u)'s params. The cache is built from the values that
+    trace recorded (:func:`~rgp_zoo.gp.posterior.layer_posterior`), so a param
+    initialised at random in the model's first trace is the same value in both.
     """
 
     def declare() -> None:
@@ -451,7 +450,7 @@ class GPSSM(SVIArchitecture):
         W, D = config.window, config.latent_dim
         h = check_seed_window(sequence, seed_length, horizon, W)
         P = int(np.shape(params["noise_y"])[0])
-        d_u = int(np.shape(layer_params(params, "f")["Z"])[-1]) - D
+        d_u = int(np.shape(params["f/Z"])[-1]) - D
         if sequence.D_y != P:
             raise IncompatibleDataError(
                 f"sequence {sequence.name!r} has D_y={sequence.D_y} but the model was "

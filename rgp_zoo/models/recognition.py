@@ -92,7 +92,6 @@ __all__ = [
     "EncoderConfig",
     "RecognitionConfig",
     "StepNetwork",
-    "apply_window_encoder",
     "forward_windows",
     "gaussian_draw",
     "gaussian_head",
@@ -310,19 +309,6 @@ def window_encoder(
         input_shape=(1, x.shape[-1]),
     )
     return gaussian_head(net(x), d_out, config.init_scale, config.min_scale)
-
-
-def apply_window_encoder(
-    params: Mapping[str, Any],
-    name: str,
-    config: EncoderConfig,
-    x: jax.Array,
-    d_out: int,
-) -> tuple[jax.Array, jax.Array]:
-    """:func:`window_encoder` with the weights of a fitted model (prediction time)."""
-    net = _mlp(config.hidden, 2 * d_out, _dtype_name(x))
-    raw = net.apply({"params": module_params(params, name, x.dtype)}, x)
-    return gaussian_head(raw, d_out, config.init_scale, config.min_scale)
 
 
 @dataclass(frozen=True)

@@ -55,8 +55,8 @@ __all__ = [
     "foot_points",
     "foot_skate",
     "ground_height",
-    "path_foot_skates",
     "hip_swing",
+    "path_foot_skates",
 ]
 
 CONTACT_HEIGHT_CM = 5.0
