@@ -306,7 +306,7 @@ def score_plausibility(
             ``seed_length`` frames are the seed.
         truth: ``(T, D)`` the recorded frames, original units.
         seed_length: ``L``; every score uses frames ``L … T−1`` only.
-        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.asf.Skeleton`; the
+        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.skeleton.Skeleton`; the
             columns are in its default (depth-first) channel order.
         frame_rate: Hz; ``None``: the foot skates are NaN (speeds need it).
         names: ``(D,)`` channel names (``"lfemur.rx"`` …).

@@ -194,7 +194,7 @@ def summary_context(dataset: Any) -> dict[str, Any]:
     skeleton = getattr(dataset, "skeleton", None)
     asf = None
     if skeleton is not None:
-        from rgp_zoo.data.mocap.asf import format_asf
+        from rgp_zoo.data.mocap.asf_writer import format_asf
 
         asf = format_asf(skeleton)
     first = dataset.test[0]

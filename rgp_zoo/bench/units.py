@@ -221,7 +221,7 @@ def forecast_foot_skate(
 
     Args:
         values: ``(T, 62)`` channel values in original units (ASF lengths, degrees).
-        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.asf.Skeleton`.
+        skeleton: the dataset's :class:`~rgp_zoo.data.mocap.skeleton.Skeleton`.
         frame_rate: Hz (``None``: NaN, speeds need it).
         seed_length: frames to leave out at the start.
 

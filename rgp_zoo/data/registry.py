@@ -40,7 +40,7 @@ from rgp_zoo.data.sequence import SequenceBatch
 from rgp_zoo.data.sysid import SYSID, load_sysid
 
 if TYPE_CHECKING:
-    from rgp_zoo.data.mocap.asf import Skeleton
+    from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = [
     "default_cache_dir",

@@ -40,7 +40,7 @@ from rgp_zoo.data.mocap.plausibility import (
 from rgp_zoo.models.mixed import stride_frequency
 
 if TYPE_CHECKING:
-    from rgp_zoo.data.mocap.asf import Skeleton
+    from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = [
     "ABLATIONS",

@@ -19,7 +19,7 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from rgp_zoo.data.mocap.asf import Skeleton
+    from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = ["animate_gif", "draw_stick_figure", "frame_strip", "to_metres"]
 

@@ -20,7 +20,6 @@ from rgp_zoo.bench.scoring import (
     is_frozen,
     score_plausibility,
 )
-from rgp_zoo.data.mocap.asf import Bone, Root, Skeleton
 from rgp_zoo.data.mocap.plausibility import (
     GROUND_PERCENTILE,
     angle_channels,
@@ -30,6 +29,7 @@ from rgp_zoo.data.mocap.plausibility import (
     ground_height,
     hip_swing,
 )
+from rgp_zoo.data.mocap.skeleton import Bone, Root, Skeleton
 
 RATE = 30.0
 L = 4  # seed frames

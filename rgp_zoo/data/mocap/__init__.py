@@ -12,15 +12,8 @@ from rgp_zoo.data.mocap.amc import (
     sample_every,
     write_amc,
 )
-from rgp_zoo.data.mocap.asf import (
-    Bone,
-    Root,
-    Skeleton,
-    format_asf,
-    parse_asf,
-    read_asf,
-    write_asf,
-)
+from rgp_zoo.data.mocap.asf import parse_asf, read_asf
+from rgp_zoo.data.mocap.asf_writer import format_asf, write_asf
 from rgp_zoo.data.mocap.channels import (
     CMU_AMC_BONE_ORDER,
     CMU_SKELETON_BONE_ORDER,
@@ -37,6 +30,7 @@ from rgp_zoo.data.mocap.kinematics import (
     euler_matrices,
     forward_kinematics,
 )
+from rgp_zoo.data.mocap.skeleton import Bone, Root, Skeleton
 
 __all__ = [
     "Bone",

@@ -34,7 +34,7 @@ from rgp_zoo.data.mocap.textio import (
 )
 
 if TYPE_CHECKING:
-    from rgp_zoo.data.mocap.asf import Skeleton
+    from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = [
     "CMU_FRAME_RATE",

@@ -19,7 +19,7 @@ from collections.abc import Sequence as SequenceABC
 
 import numpy as np
 
-from rgp_zoo.data.mocap.asf import Skeleton
+from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = [
     "CMU_AMC_BONE_ORDER",

@@ -25,9 +25,10 @@ import numpy as np
 from rgp_zoo.data.errors import DatasetNotFoundError
 from rgp_zoo.data.mocap.amc import CMU_FRAME_RATE, read_amc, sample_every
 from rgp_zoo.data.mocap.angles import unwrap_angles
-from rgp_zoo.data.mocap.asf import Skeleton, read_asf
+from rgp_zoo.data.mocap.asf import read_asf
 from rgp_zoo.data.mocap.channels import CMU_SKELETON_BONE_ORDER
 from rgp_zoo.data.mocap.control import root_delta_control, root_delta_names
+from rgp_zoo.data.mocap.skeleton import Skeleton
 from rgp_zoo.data.sequence import Sequence
 
 __all__ = [

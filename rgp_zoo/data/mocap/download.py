@@ -47,9 +47,10 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from rgp_zoo.data.mocap.amc import parse_amc
-from rgp_zoo.data.mocap.asf import Skeleton, parse_asf
+from rgp_zoo.data.mocap.asf import parse_asf
 from rgp_zoo.data.mocap.cmu_sha256 import CMU_LINES_SHA256, CMU_SHA256
 from rgp_zoo.data.mocap.errors import ChecksumError, DownloadError, MocapFormatError
+from rgp_zoo.data.mocap.skeleton import Skeleton
 from rgp_zoo.data.mocap.textio import decode_text
 
 __all__ = ["CMU_BASE_URL", "KNOWN_SHA256", "cmu_file_names", "download_cmu"]

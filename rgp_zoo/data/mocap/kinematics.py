@@ -30,8 +30,8 @@ __all__ = ["SkeletonLike", "bone_lengths", "euler_matrices", "forward_kinematics
 class SkeletonLike(Protocol):
     """What forward kinematics reads of a skeleton.
 
-    :class:`rgp_zoo.data.mocap.asf.Skeleton` is one (its
-    :meth:`~rgp_zoo.data.mocap.asf.Skeleton.forward_kinematics` calls
+    :class:`rgp_zoo.data.mocap.skeleton.Skeleton` is one (its
+    :meth:`~rgp_zoo.data.mocap.skeleton.Skeleton.forward_kinematics` calls
     :func:`forward_kinematics`, so this module does not import it back).
     """
 

@@ -40,7 +40,7 @@ import numpy as np
 from rgp_zoo.data.mocap.kinematics import bone_lengths
 
 if TYPE_CHECKING:
-    from rgp_zoo.data.mocap.asf import Skeleton
+    from rgp_zoo.data.mocap.skeleton import Skeleton
 
 __all__ = [
     "CONTACT_HEIGHT_CM",
