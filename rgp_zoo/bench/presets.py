@@ -3,7 +3,7 @@
 A preset names an architecture, its configuration, how to train it and the
 evaluation protocol. The format (every table but ``[config]`` is validated here;
 ``[config]`` is validated by the architecture's ``Config`` via
-:func:`rgp_zoo.models.base.config_from_dict`):
+:func:`rgp_zoo.models.config_io.config_from_dict`):
 
 .. code-block:: toml
 
@@ -216,7 +216,7 @@ class Preset:
         Raises:
             PresetError: unknown field or invalid value (names the file).
         """
-        from rgp_zoo.models.base import config_from_dict
+        from rgp_zoo.models.config_io import config_from_dict
 
         try:
             return config_from_dict(architecture.Config, self.config)
@@ -228,7 +228,7 @@ class Preset:
 
     def resolved(self, architecture: Any, budget: Budget | None = None) -> dict:
         """JSON-ready resolved configuration: what :meth:`config_hash` hashes."""
-        from rgp_zoo.models.base import config_identity
+        from rgp_zoo.models.config_io import config_identity
 
         train = budget.apply(self.train) if budget else self.train
         train_dict = config_identity(train)  # late fields only when set

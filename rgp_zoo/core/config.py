@@ -23,7 +23,7 @@ __all__ = ["ConfigError", "Convergence", "IDENTITY_WHEN_SET", "Stage", "TrainCon
 # field metadata: a field added after results were committed enters a config's
 # identity only when it differs from its default, so the results of configs that
 # leave it at the default keep their hash (their behaviour is unchanged);
-# rgp_zoo.models.base.config_identity reads it
+# rgp_zoo.models.config_io.config_identity reads it
 IDENTITY_WHEN_SET = "identity_when_set"
 
 

@@ -31,7 +31,8 @@ import numpy as np
 from rgp_zoo import __version__
 from rgp_zoo.infer.training import param_shapes
 from rgp_zoo.io import atomic_write_with
-from rgp_zoo.models.base import FittedModel, config_from_dict, config_to_dict
+from rgp_zoo.models.base import FittedModel
+from rgp_zoo.models.config_io import config_from_dict, config_to_dict
 
 __all__ = ["FORMAT_VERSION", "CheckpointError", "load_checkpoint", "save_checkpoint"]
 

@@ -44,11 +44,8 @@ from rgp_zoo.infer.optim import (
     nonfinite,
     overflow_note,
 )
-from rgp_zoo.models.base import (
-    FittedModel,
-    as_training_batch,
-    train_signature,
-)
+from rgp_zoo.models.base import FittedModel
+from rgp_zoo.models.boundary import as_training_batch, train_signature
 
 __all__ = [
     "DivergenceError",

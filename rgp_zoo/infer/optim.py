@@ -41,7 +41,7 @@ import numpy as np
 import optax
 
 from rgp_zoo.core.config import TrainConfig
-from rgp_zoo.models.base import max_data_magnitude
+from rgp_zoo.models.boundary import max_data_magnitude
 
 __all__ = [
     "DivergenceError",
@@ -192,7 +192,7 @@ def overflow_note(data: dict[str, Any]) -> str | None:
     """A note on an overflowing value in the training ``data``, else ``None``.
 
     Given when the largest magnitude of a floating entry exceeds
-    :func:`~rgp_zoo.models.base.max_data_magnitude` (an outlier the divergence
+    :func:`~rgp_zoo.models.boundary.max_data_magnitude` (an outlier the divergence
     may come from).
     """
     peaks = {

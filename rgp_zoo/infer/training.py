@@ -10,7 +10,7 @@ SVI ones, :func:`~rgp_zoo.infer.loss.fit_loss` for the loss ones, both with the
 optimiser of :mod:`rgp_zoo.infer.optim`), so the layers point down: ``infer``
 imports ``models``, not the reverse.
 
-Every fit goes through the boundary checks of :mod:`rgp_zoo.models.base`: a
+Every fit goes through the boundary checks of :mod:`rgp_zoo.models.boundary`: a
 non-empty :class:`~rgp_zoo.data.sequence.SequenceBatch` (a list of sequences is
 converted), channels of a trainable magnitude, the architecture's
 ``check_data``, and the training signature recorded on the fitted model.
@@ -30,6 +30,8 @@ from rgp_zoo.models.base import (
     FittedModel,
     LossArchitecture,
     SVIArchitecture,
+)
+from rgp_zoo.models.boundary import (
     as_training_batch,
     check_magnitude,
     signature_batch,
@@ -97,7 +99,7 @@ def param_shapes(
 
     For an :class:`SVIArchitecture`, the shapes NumPyro's initialisation gives on
     random data of ``signature``'s dimensions, names and lengths
-    (:func:`~rgp_zoo.models.base.train_signature`), traced abstractly: nothing is
+    (:func:`~rgp_zoo.models.boundary.train_signature`), traced abstractly: nothing is
     compiled (:func:`~rgp_zoo.infer.fit.initial_param_shapes`); otherwise
     :meth:`Architecture.param_shapes` (``None`` when the architecture cannot say).
     """

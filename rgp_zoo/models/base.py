@@ -13,24 +13,25 @@ names another architecture to train on transformed data; :class:`LossArchitectur
 never imports the trainer (the layers of ``docs/architecture.md``).
 
 Configuration is a frozen, keyword-only dataclass per architecture; it travels to
-``model``/``guide`` as a static keyword argument, never as traced arrays.
+``model``/``guide`` as a static keyword argument, never as traced arrays
+(:mod:`rgp_zoo.models.config_io` turns configs into dicts and back).
 
 Every subclass's ``fit`` and ``predict`` are checked at the boundary (wrapped once
 per class by :meth:`Architecture.__init_subclass__`, so the architectures need not
 repeat it; :func:`~rgp_zoo.infer.training.fit_model` applies the same checks
-to the architectures it trains): ``fit`` takes a non-empty :class:`SequenceBatch`
+to the architectures it trains; the checks are :mod:`rgp_zoo.models.boundary`'s):
+``fit`` takes a non-empty :class:`SequenceBatch`
 (a list of sequences is converted; an empty one raises
 :class:`DataValidationError`) whose channels are of a trainable magnitude, and
-records :func:`train_signature` on the fitted model; ``predict`` takes a
-:class:`Sequence` with the trained ``D_y`` and ``num_paths >= 1``.
+records :func:`~rgp_zoo.models.boundary.train_signature` on the fitted model;
+``predict`` takes a :class:`Sequence` with the trained ``D_y`` and
+``num_paths >= 1``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import inspect
-import json
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,10 +39,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rgp_zoo.core.config import IDENTITY_WHEN_SET, ConfigError, TrainConfig
+from rgp_zoo.core.config import ConfigError, TrainConfig
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.errors import DataValidationError
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
+from rgp_zoo.models.boundary import (
+    as_training_batch,
+    check_magnitude,
+    train_signature,
+)
 
 __all__ = [
     "Architecture",
@@ -52,136 +58,11 @@ __all__ = [
     "LossArchitecture",
     "LossProblem",
     "SVIArchitecture",
-    "config_from_dict",
-    "EXECUTION_ONLY",
-    "IDENTITY_WHEN_SET",
-    "as_training_batch",
-    "check_magnitude",
-    "config_identity",
-    "config_to_dict",
-    "max_data_magnitude",
-    "signature_batch",
-    "train_signature",
 ]
 
 
 class IncompatibleDataError(ValueError):
     """The data does not suit the architecture (e.g. controls needed, none given)."""
-
-
-#: the typical magnitude allowed is √(largest float) times this: squares of such
-#: values, divided by a variance floor of 1e-6 and summed over a million
-#: observations, stay finite
-_MAGNITUDE_HEADROOM = 1e-6
-
-
-def max_data_magnitude() -> float:
-    """The largest typical magnitude that ``fit`` and ``predict`` accept.
-
-    A channel's median ``|value|`` may be at most ``√(max float) · 1e-6`` in the
-    float type JAX computes in (float64: 1.3e148; float32, without x64: 1.8e13).
-    """
-    import jax
-
-    dtype = jax.dtypes.canonicalize_dtype(np.float64)
-    return float(np.sqrt(np.finfo(dtype).max)) * _MAGNITUDE_HEADROOM
-
-
-def check_magnitude(seq: Sequence, where: str, limit: float | None = None) -> None:
-    """Refuse a sequence whose channels are too large to train on or simulate.
-
-    A channel's typical magnitude (median ``|value|`` over its steps) above
-    ``limit`` (default :func:`max_data_magnitude`) means un-normalised data whose
-    squares overflow in the ELBO and the kernels; one outlier in a channel of
-    ordinary values is left to the training loop (it diverges, and
-    :class:`~rgp_zoo.infer.fit.DivergenceError` says where).
-
-    Raises:
-        DataValidationError: naming ``where``, the sequence, the channel, its
-            magnitude and the limit.
-    """
-    limit = max_data_magnitude() if limit is None else limit
-    for what, arr, names in (("y", seq.y, seq.y_names), ("u", seq.u, seq.u_names)):
-        if arr is None:
-            continue
-        typical = np.median(np.abs(arr), axis=0)
-        bad = np.flatnonzero(typical > limit)
-        if bad.size:
-            d = int(bad[0])
-            raise DataValidationError(
-                f"{where}: sequence {seq.name!r}: {what} channel {d} ({names[d]!r}) "
-                f"has typical magnitude (median |value|) {typical[d]:.3g}, above "
-                f"the {limit:.3g} whose squares the model can compute without "
-                "overflow; normalise the data first (rgp_zoo.data.normalise)"
-            )
-
-
-def as_training_batch(train: Any, where: str) -> SequenceBatch:
-    """``train`` as a non-empty :class:`SequenceBatch`.
-
-    A list or tuple of sequences, or one sequence, is converted.
-
-    Raises:
-        DataValidationError: empty, not sequences, or inconsistent sequences
-            (the message starts with ``where``).
-    """
-    if isinstance(train, SequenceBatch):
-        return train
-    if isinstance(train, Sequence):
-        return SequenceBatch([train])
-    if isinstance(train, list | tuple):
-        if not train:
-            raise DataValidationError(
-                f"{where}: the training data is empty (an empty {type(train).__name__}"
-                "); pass a SequenceBatch of at least one Sequence"
-            )
-        try:
-            return SequenceBatch(train)
-        except DataValidationError as exc:
-            raise DataValidationError(f"{where}: {exc}") from None
-    raise DataValidationError(
-        f"{where}: the training data must be a SequenceBatch (or a list of "
-        f"Sequence), got {type(train).__name__}"
-    )
-
-
-def train_signature(batch: SequenceBatch) -> dict[str, Any]:
-    """What a fit's parameter shapes may depend on, JSON-ready.
-
-    ``D_y``, ``D_u``, the channel names, the sequence lengths and labels (see
-    :meth:`Architecture.param_shapes`, :func:`signature_batch`).
-    """
-    return {
-        "D_y": batch.D_y,
-        "D_u": batch.D_u,
-        "y_names": [str(n) for n in batch[0].y_names],
-        "u_names": [str(n) for n in batch[0].u_names],
-        "lengths": [int(t) for t in batch.lengths],
-        "labels": [None if s.label is None else str(s.label) for s in batch],
-    }
-
-
-def signature_batch(signature: dict[str, Any]) -> SequenceBatch:
-    """Random data of the shapes of ``signature`` (:func:`train_signature`).
-
-    Sequences of its dimensions, channel names, lengths and labels.
-    """
-    d_y, d_u = int(signature["D_y"]), int(signature["D_u"])
-    lengths, labels = signature["lengths"], signature["labels"]
-    if len(labels) != len(lengths):
-        raise ValueError(f"{len(lengths)} lengths but {len(labels)} labels")
-    rng = np.random.default_rng(0)
-    return SequenceBatch(
-        Sequence(
-            rng.standard_normal((int(t), d_y)),
-            rng.standard_normal((int(t), d_u)) if d_u else None,
-            name=f"signature{i}",
-            y_names=tuple(signature["y_names"]),
-            u_names=tuple(signature["u_names"]) if d_u else (),
-            label=label,
-        )
-        for i, (t, label) in enumerate(zip(lengths, labels, strict=True))
-    )
 
 
 def _trained_d_y(fitted: Any) -> int | None:
@@ -256,79 +137,6 @@ def _checked_predict(predict: Callable[..., Any]) -> Callable[..., Any]:
     return checked
 
 
-#: dataclass field metadata of a config field that changes how a fit is computed
-#: but not what it computes (the same ELBO, up to floating-point rounding): such
-#: fields are left out of :func:`config_identity`
-EXECUTION_ONLY = "execution_only"
-
-
-def config_to_dict(config: Any) -> dict[str, Any]:
-    """A JSON-ready dict of a (possibly nested) config dataclass."""
-    return json.loads(json.dumps(dataclasses.asdict(config), default=list))
-
-
-# IDENTITY_WHEN_SET (field metadata, defined beside TrainConfig at the bottom of
-# the import graph): a field added after results were committed enters a config's
-# identity only when it differs from its default
-
-
-def config_identity(config: Any) -> dict[str, Any]:
-    """What identifies a model and its fit, e.g. for result hashes.
-
-    :func:`config_to_dict` without the :data:`EXECUTION_ONLY` fields (at any
-    depth) and without :data:`IDENTITY_WHEN_SET` fields at their default.
-    """
-    out = config_to_dict(config)
-
-    def drop(obj: Any, d: dict[str, Any]) -> None:
-        for f in dataclasses.fields(obj):
-            if f.metadata.get(EXECUTION_ONLY):
-                d.pop(f.name, None)
-            elif f.metadata.get(IDENTITY_WHEN_SET) and getattr(obj, f.name) == (
-                f.default
-            ):
-                d.pop(f.name, None)
-            elif dataclasses.is_dataclass(getattr(obj, f.name)) and isinstance(
-                d.get(f.name), dict
-            ):
-                drop(getattr(obj, f.name), d[f.name])
-
-    drop(config, out)
-    return out
-
-
-def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
-    """Rebuild a config dataclass from :func:`config_to_dict` output.
-
-    Nested dataclass fields are rebuilt from their declared types; lists become
-    tuples (configs are hashable). Unknown keys raise :class:`ConfigError`.
-    """
-    import typing
-
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(data) - names
-    if unknown:
-        raise ConfigError(
-            f"unknown {cls.__name__} field(s) {sorted(unknown)}; valid: {sorted(names)}"
-        )
-    kwargs: dict[str, Any] = {}
-    for name, value in data.items():
-        hint = hints.get(name)
-        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
-            value = config_from_dict(hint, value)
-        elif isinstance(value, list):
-            value = _tuplify(value)
-        kwargs[name] = value
-    return cls(**kwargs)
-
-
-def _tuplify(value: Any) -> Any:
-    if isinstance(value, list):
-        return tuple(_tuplify(v) for v in value)
-    return value
-
-
 @dataclass
 class FittedModel:
     """A trained model: architecture name, configs, parameters and training record.
@@ -343,7 +151,8 @@ class FittedModel:
         fit_seconds: wall time of fitting, compile included.
         compile_seconds: wall time of the first (compiling) step.
         extras: architecture-specific arrays needed at prediction (NumPy).
-        train_signature: what the model was trained on (:func:`train_signature`:
+        train_signature: what the model was trained on
+            (:func:`~rgp_zoo.models.boundary.train_signature`:
             ``D_y``, ``D_u``, channel names, lengths, labels), recorded by ``fit``;
             empty when unknown (a model loaded from an older checkpoint).
         steps_run: SVI steps run per stage (fewer than the stage's ``steps``
@@ -421,7 +230,8 @@ class Architecture:
     ) -> dict[str, tuple[int, ...]] | None:
         """Names and shapes of :attr:`FittedModel.params`, derived untrained.
 
-        After a fit to data of ``signature`` (:func:`train_signature`);
+        After a fit to data of ``signature``
+        (:func:`~rgp_zoo.models.boundary.train_signature`);
         ``None`` when the architecture cannot say (checkpoints are then checked
         against the manifest they were saved with only).
         """

@@ -45,6 +45,7 @@ import numpy as np
 import numpyro
 from numpyro.distributions import Normal
 
+from rgp_zoo.core.config import IDENTITY_WHEN_SET
 from rgp_zoo.core.forecast_mode import run_forecast
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
@@ -64,7 +65,6 @@ from rgp_zoo.gp.likelihoods import (
 )
 from rgp_zoo.gp.posterior import sparse_gp_posterior
 from rgp_zoo.models.base import (
-    IDENTITY_WHEN_SET,
     ConfigError,
     FittedModel,
     IncompatibleDataError,

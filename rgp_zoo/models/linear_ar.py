@@ -60,7 +60,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.special import gammaln
 
-from rgp_zoo.core.config import TrainConfig
+from rgp_zoo.core.config import IDENTITY_WHEN_SET, TrainConfig
 from rgp_zoo.core.prediction import Prediction
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.data.windows import first_target_index, lag_stack, narx_dataset
@@ -72,7 +72,6 @@ from rgp_zoo.models._baseline_checks import (
     _with_seed,
 )
 from rgp_zoo.models.base import (
-    IDENTITY_WHEN_SET,
     Architecture,
     ConfigError,
     FittedModel,

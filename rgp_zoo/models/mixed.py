@@ -40,9 +40,8 @@ from rgp_zoo.models.base import (
     DelegatingArchitecture,
     FittedModel,
     IncompatibleDataError,
-    config_from_dict,
-    config_to_dict,
 )
+from rgp_zoo.models.config_io import config_from_dict, config_to_dict
 
 __all__ = [
     "Config",

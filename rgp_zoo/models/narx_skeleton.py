@@ -101,12 +101,12 @@ from rgp_zoo.gp.stack import (
 )
 from rgp_zoo.models import gp_narx
 from rgp_zoo.models.base import (
-    EXECUTION_ONLY,
     ConfigError,
     FittedModel,
     IncompatibleDataError,
     SVIArchitecture,
 )
+from rgp_zoo.models.config_io import EXECUTION_ONLY
 from rgp_zoo.models.rollout import check_seed_window, control_windows
 from rgp_zoo.models.skeleton_joints import (
     HIERARCHIES,

@@ -24,7 +24,7 @@ from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import ConfigError, Stage, TrainConfig
 from rgp_zoo.infer.prediction import Prediction
 from rgp_zoo.models import IncompatibleDataError, get_architecture
-from rgp_zoo.models.base import check_magnitude, max_data_magnitude
+from rgp_zoo.models.boundary import check_magnitude, max_data_magnitude
 
 NARX = get_architecture("gp_narx")
 CFG = NARX.Config(lag_y=2, gp=SparseGPConfig(num_inducing=6, estimator="analytic"))

@@ -16,7 +16,8 @@ from rgp_zoo.infer import fit_model, param_shapes
 from rgp_zoo.infer.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import IncompatibleDataError, get_architecture
-from rgp_zoo.models.base import FittedModel, train_signature
+from rgp_zoo.models.base import FittedModel
+from rgp_zoo.models.boundary import train_signature
 
 ARCH = get_architecture("gp_narx")
 CFG = ARCH.Config(lag_y=2, gp=SparseGPConfig(num_inducing=8, estimator="analytic"))

@@ -155,7 +155,7 @@ def test_bad_likelihood_config(kwargs, match):
 
 
 def test_gaussian_default_keeps_the_result_hashes():
-    from rgp_zoo.models.base import config_identity
+    from rgp_zoo.models.config_io import config_identity
 
     assert "likelihood" not in config_identity(Config())
     assert "init_df" not in config_identity(Config())

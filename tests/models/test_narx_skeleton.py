@@ -18,7 +18,7 @@ from rgp_zoo.gp.posterior import layer_posterior
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import ConfigError, IncompatibleDataError, get_architecture
-from rgp_zoo.models.base import config_from_dict, config_to_dict
+from rgp_zoo.models.config_io import config_from_dict, config_to_dict
 from rgp_zoo.models.narx_skeleton import (
     DEFAULT_GP,
     Config,
@@ -499,7 +499,7 @@ def test_minibatches_take_the_same_windows_of_every_stack(toy_data):
 def test_stacks_is_execution_only():
     """The stack count changes how the ELBO is computed, not what: it is kept in
     the config's dict (checkpoints) but left out of its identity (result hashes)."""
-    from rgp_zoo.models.base import config_identity
+    from rgp_zoo.models.config_io import config_identity
 
     one, three = Config(stacks=1), Config(stacks=3)
     assert config_to_dict(one) != config_to_dict(three)

@@ -12,7 +12,8 @@ from rgp_zoo.data.toy import sine
 from rgp_zoo.data.windows import narx_dataset, narx_windows
 from rgp_zoo.metrics import score_prediction
 from rgp_zoo.models import get_architecture
-from rgp_zoo.models.base import ConfigError, IncompatibleDataError, config_identity
+from rgp_zoo.models.base import ConfigError, IncompatibleDataError
+from rgp_zoo.models.config_io import config_identity
 from rgp_zoo.models.ridge_ar import (
     STABILITY_TOLERANCE,
     RidgeAR,
