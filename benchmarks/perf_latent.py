@@ -59,9 +59,9 @@ def _data(n_seq: int, T: int, d_y: int, d_u: int, seed: int = 0):
 def _time_fit(arch, train, config, steps: int, batch_size: int) -> dict[str, float]:
     from rgp_zoo.infer import fit as fit_module
     from rgp_zoo.infer.config import Stage, TrainConfig
+    from rgp_zoo.infer.svi_setup import clear_step_cache
 
-    if hasattr(fit_module, "clear_step_cache"):
-        fit_module.clear_step_cache()
+    clear_step_cache()
     marks: list[float] = []
     seen: set[int] = set()
 
@@ -166,10 +166,10 @@ ROUNDS, STEPS_PER_ROUND = 6, 20
 
 
 def prepared(label: str, train, **options):  # noqa: ANN001, ANN003, ANN201
-    """:func:`~rgp_zoo.infer.fit.prepare_svi` of configuration ``label`` on ``train``
-    (``options``: its keyword options, e.g. ``max_packed_size``)."""
+    """:func:`~rgp_zoo.infer.svi_setup.prepare_svi` of configuration ``label`` on
+    ``train`` (``options``: its keyword options, e.g. ``max_packed_size``)."""
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
+    from rgp_zoo.infer.svi_setup import prepare_svi
     from rgp_zoo.models import get_architecture
 
     name, cfg, batch = configurations()[label]
@@ -190,7 +190,7 @@ def _interleaved_ms(
     steps through the same keys and minibatch schedule from its setup's state
     (which the step donates).
     """
-    from rgp_zoo.infer.fit import batch_schedule
+    from rgp_zoo.infer.minibatch import batch_schedule
 
     state = {}
     for label, setup in setups.items():
@@ -259,7 +259,7 @@ def timed_compile(lowered, options: dict | None = None):  # noqa: ANN001, ANN201
 def lowered_step(setup):  # noqa: ANN001, ANN201
     """``setup.step`` traced and lowered (not compiled) for its first minibatch, with
     nothing frozen: what the AOT comparisons compile."""
-    from rgp_zoo.infer.fit import batch_schedule
+    from rgp_zoo.infer.minibatch import batch_schedule
 
     idx = batch_schedule(setup.n_total, setup.batch_size, 1, 1)[0]
     return setup.step.trace(setup.state, setup.opt_state, jax.random.PRNGKey(0),
@@ -281,7 +281,7 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
     """Where a step's compile time goes, per configuration (or those in ``only``).
 
     Four programs are compiled ahead of time from the same inputs: the loss
-    (:func:`~rgp_zoo.infer.fit.svi_loss`) alone, the loss and its gradient, the
+    (:func:`~rgp_zoo.infer.svi_setup.svi_loss`) alone, the loss and its gradient, the
     whole step (gradient and Adam over the packed parameter state,
     :mod:`rgp_zoo._fast.packing`) and the same step with nothing packed (Adam
     over every parameter array on its own). Only the XLA compile is timed (the
@@ -295,7 +295,8 @@ def compile_anatomy(only: tuple[str, ...] = ()) -> list[dict]:
     """
     from numpyro.infer import TraceMeanField_ELBO
 
-    from rgp_zoo.infer.fit import batch_schedule, svi_loss
+    from rgp_zoo.infer.minibatch import batch_schedule
+    from rgp_zoo.infer.svi_setup import svi_loss
     from rgp_zoo.models import get_architecture
 
     train = _data(4, 300, D_Y, D_U)

@@ -5,8 +5,8 @@ The fully observed thesis variants are 29 GP-NARX layers, one per CMU joint.
 (:mod:`rgp_zoo.gp.stack`, the default since it compiles in a tenth of the time);
 the reference timed here is the layout it replaced, a Python loop of per-joint
 GP-NARX layers (:class:`LoopedSkeleton`). Both steps are built by
-:func:`rgp_zoo.infer.fit.prepare_svi` and timed in this process on the same data;
-their ELBOs at the same parameters must agree to 1e-10 (relative), so the
+:func:`rgp_zoo.infer.svi_setup.prepare_svi` and timed in this process on the same
+data; their ELBOs at the same parameters must agree to 1e-10 (relative), so the
 comparison is of one computation. *compile s* is the first step less a median
 step (trace and XLA compile); *XLA s* and *fusions* come from compiling the
 lowered step ahead of time.
@@ -132,7 +132,7 @@ def _prepared(arch, data, cfg):  # noqa: ANN001, ANN202
     from perf_latent import lowered_step, timed_compile
 
     from rgp_zoo.infer.config import Stage, TrainConfig
-    from rgp_zoo.infer.fit import clear_step_cache, prepare_svi
+    from rgp_zoo.infer.svi_setup import clear_step_cache, prepare_svi
 
     clear_step_cache()
     t0 = time.perf_counter()

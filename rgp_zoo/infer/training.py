@@ -22,8 +22,9 @@ from typing import Any
 
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
-from rgp_zoo.infer.fit import fit_svi, initial_param_shapes
+from rgp_zoo.infer.fit import fit_svi
 from rgp_zoo.infer.loss import fit_loss
+from rgp_zoo.infer.svi_setup import initial_param_shapes
 from rgp_zoo.models.base import (
     Architecture,
     DelegatingArchitecture,
@@ -100,7 +101,7 @@ def param_shapes(
     For an :class:`SVIArchitecture`, the shapes NumPyro's initialisation gives on
     random data of ``signature``'s dimensions, names and lengths
     (:func:`~rgp_zoo.models.boundary.train_signature`), traced abstractly: nothing is
-    compiled (:func:`~rgp_zoo.infer.fit.initial_param_shapes`); otherwise
+    compiled (:func:`~rgp_zoo.infer.svi_setup.initial_param_shapes`); otherwise
     :meth:`Architecture.param_shapes` (``None`` when the architecture cannot say).
     """
     if isinstance(arch, SVIArchitecture):

@@ -173,7 +173,8 @@ def test_plain_path_leaves_keys_and_parameters_alone():
 def _narx_steps(on: bool, n_steps: int = 4):
     from rgp_zoo.gp.layer import SparseGPConfig
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import batch_schedule, prepare_svi, step_cache_info
+    from rgp_zoo.infer.minibatch import batch_schedule
+    from rgp_zoo.infer.svi_setup import prepare_svi, step_cache_info
     from rgp_zoo.models.gp_narx import GPNARX, Config
 
     rng = np.random.default_rng(0)

@@ -13,8 +13,7 @@ from rgp_zoo.data import toy
 from rgp_zoo.data.sequence import Sequence, SequenceBatch
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.gp.linalg import CholeskyError
-from rgp_zoo.infer import fit as fit_module
-from rgp_zoo.infer import fit_model
+from rgp_zoo.infer import divergence, fit_model
 from rgp_zoo.infer.config import ConfigError, Stage, TrainConfig
 from rgp_zoo.infer.fit import DivergenceError
 from rgp_zoo.models import get_architecture
@@ -22,7 +21,7 @@ from rgp_zoo.models.base import ConfigError as ModelsConfigError
 
 ARCH = get_architecture("gp_narx")
 # tiny: 38 windows of 2 lags, 6 inducing points; every fit here has these shapes,
-# so the compiled step is shared (rgp_zoo.infer.fit's step cache)
+# so the compiled step is shared (rgp_zoo.infer.svi_setup's step cache)
 CFG = ARCH.Config(lag_y=2, gp=SparseGPConfig(num_inducing=6, estimator="analytic"))
 
 
@@ -89,7 +88,7 @@ def test_a_failing_diagnosis_still_raises_divergence(monkeypatch):
     def broken(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
         raise CholeskyError("Cholesky of a 6x6 matrix failed")
 
-    monkeypatch.setattr(fit_module, "_bad_terms_and_grads", broken)
+    monkeypatch.setattr(divergence, "_bad_terms_and_grads", broken)
     with pytest.raises(
         DivergenceError, match=r"could not be fully diagnosed: CholeskyError"
     ) as err:

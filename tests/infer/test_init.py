@@ -11,7 +11,8 @@ from numpyro.optim import optax_to_numpyro
 
 from rgp_zoo.data import toy
 from rgp_zoo.infer.config import Stage, TrainConfig
-from rgp_zoo.infer.fit import clear_step_cache, minibatch, prepare_svi
+from rgp_zoo.infer.minibatch import minibatch
+from rgp_zoo.infer.svi_setup import clear_step_cache, prepare_svi
 from rgp_zoo.models import get_architecture
 
 TRAIN = TrainConfig(stages=(Stage(steps=1, learning_rate=1e-3),), batch_size=8)

@@ -21,7 +21,7 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo._fast.keys import KeyPool, pooled_keys
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.fit import prepare_svi, svi_loss
+from rgp_zoo.infer.svi_setup import prepare_svi, svi_loss
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 

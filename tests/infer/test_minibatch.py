@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rgp_zoo.infer.fit import minibatch, n_units
+from rgp_zoo.infer.minibatch import minibatch, n_units
 
 
 def test_minibatch_follows_each_entrys_batch_axis():

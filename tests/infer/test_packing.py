@@ -20,7 +20,8 @@ from numpyro.infer import TraceMeanField_ELBO
 from rgp_zoo._fast.packing import PACK_MAX_SIZE, ParamPacking
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer.config import TrainConfig
-from rgp_zoo.infer.fit import batch_schedule, prepare_svi, svi_loss
+from rgp_zoo.infer.minibatch import batch_schedule
+from rgp_zoo.infer.svi_setup import prepare_svi, svi_loss
 from rgp_zoo.models.gp_narx import GPNARX, Config
 
 

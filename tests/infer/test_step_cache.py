@@ -11,7 +11,7 @@ from rgp_zoo.data import toy
 from rgp_zoo.gp.layer import SparseGPConfig
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
-from rgp_zoo.infer.fit import step_cache_info
+from rgp_zoo.infer.svi_setup import step_cache_info
 from rgp_zoo.models import get_architecture
 from rgp_zoo.models.gp_narx import Config
 
@@ -66,7 +66,7 @@ def test_second_fit_compiles_nothing(compile_count):
 
 
 def test_cached_step_gives_the_same_trace_as_a_fresh_one():
-    from rgp_zoo.infer.fit import clear_step_cache
+    from rgp_zoo.infer.svi_setup import clear_step_cache
 
     arch = get_architecture("gp_narx")
     train, _ = toy.toy_control(1, n_train=1, n_test=1, length=60)

@@ -15,7 +15,7 @@ from numpyro import handlers
 from rgp_zoo.data import Sequence, SequenceBatch, toy
 from rgp_zoo.infer import fit_model
 from rgp_zoo.infer.config import Stage, TrainConfig
-from rgp_zoo.infer.fit import minibatch, n_units
+from rgp_zoo.infer.minibatch import minibatch, n_units
 from rgp_zoo.models import (
     IncompatibleDataError,
     SVIArchitecture,

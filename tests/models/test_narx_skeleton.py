@@ -480,7 +480,8 @@ def test_cmu_walk_smoke(shared_data):
 def test_minibatches_take_the_same_windows_of_every_stack(toy_data):
     """Minibatches index the windows (axis 1) of every stack's X and Y; the masks
     and members come whole, and a minibatched fit trains."""
-    from rgp_zoo.infer.fit import minibatch, prepare_svi
+    from rgp_zoo.infer.minibatch import minibatch
+    from rgp_zoo.infer.svi_setup import prepare_svi
 
     train, _ = toy_data
     cfg = _cfg("parent_and_root")

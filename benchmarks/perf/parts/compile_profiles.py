@@ -58,7 +58,7 @@ def work_compile_profiles(task: dict) -> dict:
     )
 
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
+    from rgp_zoo.infer.svi_setup import prepare_svi
     from rgp_zoo.models import get_architecture
 
     X, Y = synthetic_windows(N_WINDOWS, MOCAP[0], P_OUT, np.float64)

@@ -19,7 +19,7 @@ def work_compiles(task: dict) -> dict:
     from rgp_zoo.data.sequence import Sequence, SequenceBatch
     from rgp_zoo.infer import fit_model
     from rgp_zoo.infer.config import Stage, TrainConfig
-    from rgp_zoo.infer.fit import step_cache_info
+    from rgp_zoo.infer.svi_setup import step_cache_info
     from rgp_zoo.models.gp_narx import GPNARX
 
     counter = CompileCounter()

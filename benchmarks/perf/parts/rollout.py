@@ -21,7 +21,7 @@ def work_rollout(task: dict) -> dict:
     set_precision("f64")
     from rgp_zoo.data.sequence import Sequence
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
+    from rgp_zoo.infer.svi_setup import prepare_svi
     from rgp_zoo.models.base import FittedModel
     from rgp_zoo.models.gp_narx import GPNARX
 

@@ -38,7 +38,7 @@ def _step_row(cfg: dict, arch, dtype, reps: int, counter: CompileCounter) -> dic
     import numpy as np
 
     from rgp_zoo.infer.config import TrainConfig
-    from rgp_zoo.infer.fit import prepare_svi
+    from rgp_zoo.infer.svi_setup import prepare_svi
 
     d_in, m, b, est = cfg["d_in"], cfg["m"], cfg["b"], cfg["estimator"]
     X, Y = synthetic_windows(N_WINDOWS, d_in, P_OUT, dtype)
