@@ -15,15 +15,55 @@ from rgp_zoo.infer.config import Stage, TrainConfig
 from rgp_zoo.models import get_architecture
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# the CLI's persistent compile cache would write into the user's home from tests
-# (tests/test_runtime.py checks it in subprocesses with their own folders)
-os.environ.setdefault("RGP_ZOO_COMPILE_CACHE", "off")
+
+#: the tests' XLA program cache: ``<checkout>/.jax_cache/tests`` (git-ignored), or
+#: this variable's folder; ``off`` compiles every program afresh
+TEST_CACHE_VARIABLE = "RGP_ZOO_TEST_COMPILE_CACHE"
+ROOT = Path(__file__).resolve().parents[1]
+#: programs that compile faster than this are compiled again (s): storing the
+#: thousands of one-operation programs cost more than it saved (measured)
+CACHE_MIN_COMPILE_S = 0.1
+
+
+def _test_cache_folder() -> Path | None:
+    """The folder the tests keep compiled programs in, or ``None`` when off."""
+    setting = os.environ.get(TEST_CACHE_VARIABLE, "")
+    if setting.lower() == "off":
+        return None
+    return Path(setting) if setting else ROOT / ".jax_cache" / "tests"
+
+
+def _keep_compiled_programs() -> None:
+    """JAX's persistent cache for the test run and the CLI runs it spawns.
+
+    Compiling is about 90 % of the default test run (measured with
+    ``jax.monitoring`` on tests/models/test_latent_rgp.py and tests/gp/test_core.py:
+    87 of 96 s; a latent-RGP SVI step alone compiles in 3 s), and the same
+    programs come back on every run, so a later run in the same checkout loads
+    them instead. The first run in a fresh checkout compiles as before.
+    The cache is keyed on the program, the XLA options and the JAX version, so
+    an entry never serves a different computation. CLI
+    subprocesses get the same folder through ``RGP_ZOO_CACHE_DIR``, so nothing
+    is written into the user's home (tests/test_runtime.py probes the cache
+    settings with its own folders).
+    """
+    import jax
+
+    folder = _test_cache_folder()
+    if folder is None:
+        os.environ.setdefault("RGP_ZOO_COMPILE_CACHE", "off")
+        return
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    os.environ.setdefault("RGP_ZOO_CACHE_DIR", str(folder / "cli"))
 
 
 def pytest_configure(config: pytest.Config) -> None:  # noqa: D103
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    _keep_compiled_programs()
     # one OpenBLAS thread for jaxlib's LAPACK calls, set before the first
     # factorisation loads the library (see rgp_zoo.limit_blas_threads)
     rgp_zoo.limit_blas_threads(1)

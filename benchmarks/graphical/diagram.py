@@ -187,14 +187,14 @@ class Diagram:
         col = color or col
         pa, pb = self.nodes[a], self.nodes[b]
         arrow = FancyArrowPatch(
-            posA=_centre(pa), posB=_centre(pb), patchA=pa, patchB=pb,
+            posA=centre(pa), posB=centre(pb), patchA=pa, patchB=pb,
             arrowstyle="-|>", mutation_scale=13, shrinkA=1.5, shrinkB=1.5,
             connectionstyle=f"arc3,rad={rad}", linestyle=ls, color=col, lw=lw,
             zorder=2.5,
         )
         self.ax.add_patch(arrow)
         if label:
-            (xa, ya), (xb, yb) = _centre(pa), _centre(pb)
+            (xa, ya), (xb, yb) = centre(pa), centre(pb)
             xm = xa + (xb - xa) * label_pos + label_offset[0]
             ym = ya + (yb - ya) * label_pos + label_offset[1]
             self.note(xm, ym, label, size=8, color=label_color or col)
@@ -238,7 +238,7 @@ class Diagram:
         return self.fig
 
 
-def _centre(patch) -> tuple[float, float]:
+def centre(patch) -> tuple[float, float]:
     if isinstance(patch, Circle):
         return patch.center
     if isinstance(patch, Polygon):
@@ -248,7 +248,7 @@ def _centre(patch) -> tuple[float, float]:
             patch.get_y() + patch.get_height() / 2)
 
 
-def _sparse_gp(d: Diagram, name: str, x: float, y: float, *, site: str,
+def sparse_gp_node(d: Diagram, name: str, x: float, y: float, *, site: str,
                gp_key: str) -> None:
     """Inducing outputs u (latent, guide q(u)) and Z, θ above a GP box at (x, y)."""
     d.var(f"{name}_u", x, y, f"$u_{{{name}}}$", observed=False, r=0.4)

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch
 
-from graphical.diagram import DET, GUIDE, PARENT, ROOT, Diagram, _centre, _sparse_gp
+from graphical.diagram import DET, GUIDE, PARENT, ROOT, Diagram, centre, sparse_gp_node
 
 
 def gp_narx() -> Figure:
@@ -48,7 +48,7 @@ def gp_narx() -> Figure:
     # the sparse-GP layer: Z, θ, u above f
     d.plate(4.2, 7.05, 11.6, H - 0.1, "sparse GP layer, sites f/… (M inducing points)",
             corner="upper left", fill="#f4f8fc")
-    _sparse_gp(d, "f", 6.9, 8.2, site="f/", gp_key="f")
+    sparse_gp_node(d, "f", 6.9, 8.2, site="f/", gp_key="f")
     # free simulation: y_t becomes part of the window at t + 1
     d.box("next", 13.35, 3.55, 2.3, 1.1, "free simulation:\n"
           r"$y_t$ enters $\bar y_t$" "\nat step $t+1$", size=8, color=DET)
@@ -172,10 +172,10 @@ def latent_rgp() -> Figure:
     # the two sparse-GP layers
     d.plate(0.3, 7.2, 7.35, H - 0.1, "transition GP, sites f/…", corner="upper left",
             fill="#f4f8fc")
-    _sparse_gp(d, "f", 3.5, 8.2, site="f/", gp_key="f")
+    sparse_gp_node(d, "f", 3.5, 8.2, site="f/", gp_key="f")
     d.plate(7.6, 7.2, 14.7, H - 0.1, "emission GP, sites g/…", corner="upper left",
             fill="#f4f8fc")
-    _sparse_gp(d, "g", 10.8, 8.2, site="g/", gp_key="g")
+    sparse_gp_node(d, "g", 10.8, 8.2, site="g/", gp_key="g")
     extra = [(Line2D([], [], color=ROOT, lw=1.4),
               "control_to_emission=True\nonly")]
     return d.finish(extra, det=False)
@@ -224,7 +224,7 @@ def mixed() -> Figure:
     # green, over f and h_t (see the legend); arms in points
     d.ax.plot([5.3, 5.3, 12.3], [7.75, 8.7, 8.7], color=ROOT, lw=1.3, zorder=2.5)
     d.ax.add_patch(FancyArrowPatch(
-        posA=(12.3, 8.7), posB=_centre(d.nodes["g"]), patchB=d.nodes["g"],
+        posA=(12.3, 8.7), posB=centre(d.nodes["g"]), patchB=d.nodes["g"],
         arrowstyle="-|>", mutation_scale=13, shrinkA=0, shrinkB=1.5, color=ROOT,
         lw=1.3, zorder=2.5))
     d.window("ybar", 10.4, 3.5, ["$y_{t-1}$", "⋮"], r"$\bar y_{t-1}$",
@@ -306,7 +306,7 @@ def gp_ssm() -> Figure:
     d.gp("f", 7.6, 8.1, "$f$")
     d.plate(0.3, 7.25, 14.7, H - 0.1, "transition GP (D_x outputs), sites f/…",
             corner="upper left", fill="#f4f8fc")
-    _sparse_gp(d, "f", 3.4, 8.1, site="f/", gp_key="f")
+    sparse_gp_node(d, "f", 3.4, 8.1, site="f/", gp_key="f")
     for t in range(2):
         d.edge("f", f"f{t}")
     extra = [(Line2D([], [], color=PARENT, lw=1.4), "use_control=True only")]

@@ -23,10 +23,10 @@ from rgp_zoo.infer.minibatch import minibatch
 from rgp_zoo.infer.optim import DivergenceError, nonfinite, overflow_note
 from rgp_zoo.infer.svi_setup import SVISetup, svi_loss
 
-__all__: list[str] = []
+__all__ = ["raise_divergence"]
 
 
-def _diagnose(
+def raise_divergence(
     snapshot: tuple[int, Any, Any], losses: list[jax.Array], setup: SVISetup,
     step_keys: np.ndarray, schedule: np.ndarray, lrs: list[float],
     masks: list[Any], arch: Any, config: Any, last_finite: float,

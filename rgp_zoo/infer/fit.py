@@ -23,10 +23,10 @@ import numpy as np
 
 from rgp_zoo.core.config import TrainConfig
 from rgp_zoo.data.sequence import SequenceBatch
-from rgp_zoo.infer.divergence import _diagnose
+from rgp_zoo.infer.divergence import raise_divergence
 from rgp_zoo.infer.minibatch import batch_schedule
 from rgp_zoo.infer.optim import DivergenceError, learning_rates
-from rgp_zoo.infer.svi_setup import SVISetup, _flat_params, prepare_svi
+from rgp_zoo.infer.svi_setup import SVISetup, flat_params, prepare_svi
 from rgp_zoo.models.base import FittedModel
 from rgp_zoo.models.boundary import as_training_batch, train_signature
 
@@ -34,8 +34,8 @@ __all__ = ["DivergenceError", "fit_svi"]
 
 
 def _numpy_params(params: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Constrained params as NumPy arrays, one per name (:func:`_flat_params`)."""
-    return {k: np.asarray(v) for k, v in _flat_params(params).items()}
+    """Constrained params as NumPy arrays, one per name (:func:`flat_params`)."""
+    return {k: np.asarray(v) for k, v in flat_params(params).items()}
 
 
 def _copy_tree(tree: Any) -> Any:
@@ -205,7 +205,7 @@ class _StepLoop:
         plan, elbos = self.plan, self.elbos
         chunk = np.asarray(jnp.stack(self.losses[self.snapshot[0]:]))
         if not np.all(np.isfinite(chunk)):
-            _diagnose(self.snapshot, self.losses, self.setup, plan.step_keys,
+            raise_divergence(self.snapshot, self.losses, self.setup, plan.step_keys,
                       plan.schedule, plan.lrs, plan.masks, self.arch, self.config,
                       self.last_finite, self.ran)
         elbos.extend(float(-v / self.setup.n_obs) for v in chunk)

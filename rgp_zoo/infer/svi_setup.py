@@ -37,6 +37,7 @@ from rgp_zoo.infer.optim import adam, frozen
 __all__ = [
     "SVISetup",
     "clear_step_cache",
+    "flat_params",
     "initial_param_shapes",
     "prepare_svi",
     "step_cache_info",
@@ -53,7 +54,7 @@ def _freeze_mask(params: dict[str, Any], patterns: tuple[str, ...]) -> dict[str,
     return out
 
 
-def _flat_params(params: dict[str, Any]) -> dict[str, Any]:
+def flat_params(params: dict[str, Any]) -> dict[str, Any]:
     """Parameters with one entry per array.
 
     A dict-valued site (``flax_module`` registers one nested dict under
@@ -98,7 +99,7 @@ def initial_param_shapes(
     shapes = jax.eval_shape(constrained, jax.random.PRNGKey(seed),
                             {k: jnp.asarray(v) for k, v in data_np.items()},
                             init_params or None)
-    return {k: tuple(v.shape) for k, v in _flat_params(shapes).items()}
+    return {k: tuple(v.shape) for k, v in flat_params(shapes).items()}
 
 
 @dataclass

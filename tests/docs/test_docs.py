@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,19 +16,6 @@ def _python_blocks(path: Path) -> list[str]:
 
 
 EXAMPLES = [(p, i, code) for p in PAGES for i, code in enumerate(_python_blocks(p))]
-
-
-@pytest.mark.slow  # the whole site, built in a subprocess
-@pytest.mark.timeout(600)
-def test_sphinx_build_has_no_warnings(tmp_path):
-    pytest.importorskip("sphinx")
-    pytest.importorskip("myst_parser")
-    result = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-         str(ROOT / "docs"), str(tmp_path / "html")],
-        capture_output=True, text=True, check=False,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
 
 
 @pytest.mark.parametrize(("path", "index", "code"), EXAMPLES,

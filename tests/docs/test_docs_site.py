@@ -1,6 +1,7 @@
 """The built site works offline and reads at 1280 px (issue 26).
 
-One Sphinx build per test worker (module fixture) serves every check here:
+One Sphinx build per test worker (module fixture, ``-W``: a warning fails it) serves
+every check here:
 
 * the maths renderer is the vendored MathJax under ``_static/mathjax``: no page
   loads a script from the network;
@@ -55,6 +56,13 @@ def site(tmp_path_factory) -> Path:
     )
     assert result.returncode == 0, result.stdout + result.stderr
     return out
+
+
+@pytest.mark.slow  # builds the whole site
+@pytest.mark.timeout(600)
+def test_sphinx_build_has_no_warnings(site):
+    """The site builds under ``-W``: the fixture's build fails on any warning."""
+    assert (site / "index.html").is_file()
 
 
 def _pages(site: Path) -> list[Path]:

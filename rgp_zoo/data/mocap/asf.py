@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from rgp_zoo.data.mocap.errors import MocapFormatError
-from rgp_zoo.data.mocap.skeleton import _ROOT_TOKENS, Bone, Root, Skeleton
+from rgp_zoo.data.mocap.skeleton import ROOT_TOKENS, Bone, Root, Skeleton
 from rgp_zoo.data.mocap.textio import parse_number, read_text, strip_bom
 
 __all__ = ["parse_asf", "read_asf"]
@@ -87,7 +87,7 @@ def _parse_units(src: str, lines: _Lines) -> dict:
 
 
 def _parse_root(src: str, lines: _Lines) -> Root:
-    order: tuple[str, ...] = _ROOT_TOKENS
+    order: tuple[str, ...] = ROOT_TOKENS
     axis = "XYZ"
     position = np.zeros(3)
     orientation = np.zeros(3)
@@ -96,7 +96,7 @@ def _parse_root(src: str, lines: _Lines) -> Root:
         key = toks[0].lower()
         if key == "order":
             order = tuple(t.upper() for t in toks[1:])
-            bad = [t for t in order if t not in _ROOT_TOKENS]
+            bad = [t for t in order if t not in ROOT_TOKENS]
             if bad or len(set(order)) != len(order):
                 raise MocapFormatError(
                     src,

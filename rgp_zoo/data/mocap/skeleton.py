@@ -23,10 +23,10 @@ import numpy as np
 
 from rgp_zoo.data.mocap.kinematics import forward_kinematics
 
-__all__ = ["Bone", "Root", "Skeleton"]
+__all__ = ["ROOT_TOKENS", "Bone", "Root", "Skeleton"]
 
 #: the root's channel tokens in their default AMC order
-_ROOT_TOKENS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+ROOT_TOKENS = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class Root:
 
     """
 
-    order: tuple[str, ...] = _ROOT_TOKENS
+    order: tuple[str, ...] = ROOT_TOKENS
     axis: str = "XYZ"
     position: np.ndarray = field(default_factory=lambda: np.zeros(3))
     orientation: np.ndarray = field(default_factory=lambda: np.zeros(3))
