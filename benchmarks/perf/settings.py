@@ -10,6 +10,8 @@ SCRIPT = ROOT / "benchmarks" / "perf_svi.py"
 RESULTS = ROOT / "benchmarks" / "results" / "perf_svi.json"
 #: written by ``benchmarks/profile_suite.py --json`` (rendered when present)
 SUITE_PROFILE = ROOT / "benchmarks" / "results" / "suite_profile.json"
+#: written by ``benchmarks/test_timing.py --json`` (rendered when present)
+TEST_TIMING = ROOT / "benchmarks" / "results" / "test_timing.json"
 DOC = ROOT / "docs" / "performance.md"
 ASSETS = ROOT / "docs" / "assets"
 

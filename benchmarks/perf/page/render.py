@@ -23,6 +23,7 @@ from perf.page.remeasured import remeasured_section
 from perf.page.skeleton import skeleton_section
 from perf.page.steps import ceiling_section, step_section, targets_section
 from perf.page.suite_profile import suite_profile_section
+from perf.page.unit_tests import unit_tests_section
 from perf.tables import peer_table
 
 
@@ -75,8 +76,10 @@ def float32_section(report: dict) -> list[str]:
 
 
 def notes_section(report: dict) -> list[str]:
-    """The hand-written sections and the suite profile (when its file exists)."""
-    return CPU_TUNING + CODE_MEASUREMENTS + suite_profile_section()
+    """The hand-written sections, the suite profile and the test suite's timing
+    (each when its file exists)."""
+    return (CPU_TUNING + CODE_MEASUREMENTS + suite_profile_section()
+            + unit_tests_section())
 
 
 #: the page's sections in order: each renders its lines from the report
