@@ -48,6 +48,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from rgp_zoo.bench.provenance import git_commit
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -98,15 +100,10 @@ def _cached_programs(checkout: Path) -> int:
     return sum(1 for p in folder.glob("*-cache")) if folder.is_dir() else 0
 
 
-def _commit(path: Path, record: Path | None = None) -> str:
-    """The checkout's commit, ``+dirty`` when a file differs (the record aside)."""
-    out = subprocess.run(["git", "-C", str(path), "rev-parse", "--short=12", "HEAD"],
-                         capture_output=True, text=True, check=False).stdout.strip()
-    status = subprocess.run(["git", "-C", str(path), "status", "--porcelain"],
-                            capture_output=True, text=True, check=False).stdout
-    ours = record.resolve().relative_to(ROOT).as_posix() if record else None
-    dirty = [line for line in status.splitlines() if line[3:] != ours]
-    return out + ("+dirty" if dirty else "")
+def _commit(path: Path) -> str:
+    """The checkout's commit (12 digits), ``+dirty`` as the harness records it."""
+    commit = git_commit(path)
+    return commit[:12] + commit[40:]
 
 
 def write_record(path: Path, record: dict) -> None:
@@ -142,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:  # noqa: D103
         old = _worktree(ns.old, Path(tmp))
         new = ROOT if ns.new is None else _worktree(ns.new, Path(tmp))
         junit = Path(tmp) / "new.xml" if ns.slowest else None
-        commits = {"old": _commit(old), "new": _commit(new, ns.json)}
+        commits = {"old": _commit(old), "new": _commit(new)}
         cached = _cached_programs(new)
         print(f"old {commits['old']}, new {commits['new']}; the new side's cache "
               f"holds {cached} programs", flush=True)
